@@ -1,0 +1,70 @@
+"""diffwheel: differentiable terramechanics of rigid planetary-rover wheels, in JAX.
+
+The model is Liu et al. (2012), read as `MODEL.md` says: Wong–Reece rim stresses,
+drawbar pull, driving torque, sinkage and bulldozing of a rolling wheel, the steering
+resistance moment of a wheel yawing in place, and the indices Ψ, η_s and χ. SI units.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+from ._contact import (  # noqa: E402
+    NOT_CONVERGED,
+    OK,
+    SINKS_PAST_AXLE,
+    STATUS_NAMES,
+    Contact,
+    bekker_entry_angle,
+    contact,
+    load_capacity,
+    load_residual,
+    max_stress_angle,
+    rim_stresses,
+)
+from ._evaluate import DEFAULT_YAW_DEG, Performance, evaluate, performance_state  # noqa: E402
+from ._indices import (  # noqa: E402
+    comprehensive_index,
+    normalised_index,
+    signed_square,
+    steering_index,
+    traction_index,
+)
+from ._params import (  # noqa: E402
+    BOUNDS,
+    PRESETS,
+    Options,
+    ParameterError,
+    Soil,
+    Wheel,
+    build_inputs,
+    load_toml,
+    soil_preset,
+)
+from ._quadrature import clustered_rule, gauss_legendre  # noqa: E402
+from ._rolling import (  # noqa: E402
+    RollingPerformance,
+    bulldozing_resistance,
+    rolling_performance,
+    rolling_state,
+)
+from ._steering import (  # noqa: E402
+    SteeringMoment,
+    lateral_bulldozing_moment,
+    lateral_friction_moment,
+    longitudinal_bulldozing_moment,
+    rim_shear_moment,
+    side_wall_depth,
+    steering_moment_parts,
+)
+from ._stress import (  # noqa: E402
+    bearing_factors,
+    passive_pressure,
+    passive_pressure_coefficients,
+    pressure_modulus,
+    radial_stress,
+    rolling_shear_displacement,
+    shear_stress,
+)
+
+__version__ = "0.1.0"

@@ -1,0 +1,214 @@
+"""The contact state of a rolling wheel: the entry-angle solve of the load balance (Eq. 8).
+
+θf is found by a safeguarded Newton iteration and differentiated by the implicit-function
+theorem: for F(θf, p) = 0, dθf = −(∂F/∂p · dp) / (∂F/∂θf). Derivatives never pass
+through the iterations, so they cost one extra linearisation of F whatever the
+iteration count.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._params import Options, Soil, Wheel
+from ._quadrature import clustered_rule
+from ._stress import pressure_modulus, radial_stress, rolling_shear_displacement, shear_stress
+
+# Status codes shared by every output that carries one.
+OK, SINKS_PAST_AXLE, NOT_CONVERGED = 0, 1, 2
+STATUS_NAMES = {OK: "ok", SINKS_PAST_AXLE: "sinks past axle", NOT_CONVERGED: "not converged"}
+
+_AXLE = 0.5 * np.pi            # θf at which the wheel has sunk to its axle
+_LOG_AXLE = float(np.log(_AXLE))
+_LOG_MIN = float(np.log(1e-6))
+_TOLERANCE = 1e-13             # on |ln W(θf) − ln W|
+_MAX_ITERATIONS = 40
+
+
+def max_stress_angle(theta_f, slip, soil: Soil):
+    """θm = (c1 + c2·i)·θf (Eq. 1), rad."""
+    return (soil.c1 + soil.c2 * slip) * theta_f
+
+
+def rim_nodes(theta_f, theta_m, theta_r, nodes: int):
+    """Quadrature nodes and weights over [θr, θf], split at θm, clustered at both ends.
+
+    Front region: θ = θf − (θf − θm)·s; rear region: θ = θr + (θm − θr)·s, with the
+    clustered rule s = u³ (`clustered_rule`). With `nodes` = 16 on each region (the
+    default) every rolling and steering output is within ~1e-10 relative of adaptive
+    quadrature over n 0.8–1.3, K 0.003–0.03 m and slip 0.02–0.7; 12 give ~1e-7.
+
+    **Returns:** `(theta, weight)` of shape `(2·nodes,)`: Σ weight·f(theta) ≈ ∫ f dθ.
+    """
+    s, w = clustered_rule(nodes)
+    theta = jnp.concatenate([theta_f - (theta_f - theta_m) * s, theta_r + (theta_m - theta_r) * s])
+    weight = jnp.concatenate([(theta_f - theta_m) * w, (theta_m - theta_r) * w])
+    return theta, weight
+
+
+def rim_stresses(theta, theta_f, wheel: Wheel, soil: Soil, slip, options: Options):
+    """Radial and shear stress of the rolling rim at angles `theta` (Eqs. 1, 3–7), Pa.
+
+    **Returns:** `(sigma, tau)`, shaped like `theta`.
+    """
+    theta_m = max_stress_angle(theta_f, slip, soil)
+    k_eq = pressure_modulus(wheel, soil, options)
+    sigma = radial_stress(theta, theta_f, theta_m, options.theta_r, k_eq, soil.n)
+    j = rolling_shear_displacement(theta, theta_f, slip, wheel.radius)
+    return sigma, shear_stress(sigma, j, soil.c, soil.phi, soil.K)
+
+
+def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options):
+    """The three rim integrals of the rolling wheel (Eqs. 8–10), for scalar inputs.
+
+    - vertical: W = r·B ∫ (σ cos θ + τ sin θ) dθ, N
+    - horizontal: r·B ∫ (τ cos θ − σ sin θ) dθ (drawbar pull before bulldozing), N
+    - torque: T = r²·B ∫ τ dθ, N·m
+
+    **Returns:** `(vertical, horizontal, torque)`.
+    """
+    theta_m = max_stress_angle(theta_f, slip, soil)
+    theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, options.nodes)
+    sigma, tau = rim_stresses(theta, theta_f, wheel, soil, slip, options)
+    cos, sin = jnp.cos(theta), jnp.sin(theta)
+    rb = wheel.radius * wheel.width
+    vertical = rb * jnp.sum(weight * (sigma * cos + tau * sin))
+    horizontal = rb * jnp.sum(weight * (tau * cos - sigma * sin))
+    torque = rb * wheel.radius * jnp.sum(weight * tau)
+    return vertical, horizontal, torque
+
+
+def load_capacity(theta_f, wheel: Wheel, soil: Soil, slip, options: Options = Options()):
+    """Vertical load W(θf) that the rim carries at entry angle θf (Eq. 8), N."""
+    return rim_integrals(theta_f, wheel, soil, slip, options)[0]
+
+
+def load_residual(theta_f, wheel: Wheel, soil: Soil, load, slip, options: Options = Options()):
+    """Load-balance residual W(θf) − W of Eq. 8, N: zero at the solved entry angle."""
+    return load_capacity(theta_f, wheel, soil, slip, options) - load
+
+
+def _log_residual(log_theta_f, wheel, soil, load, slip, options):
+    return jnp.log(load_capacity(jnp.exp(log_theta_f), wheel, soil, slip, options)) - jnp.log(load)
+
+
+def bekker_entry_angle(wheel: Wheel, soil: Soil, load, options: Options = Options()):
+    """Entry angle from Bekker's closed-form rigid-wheel sinkage, rad.
+
+    z = [3W / ((3 − n)·B·k·√D)]^(2/(2n+1)) with σ = k·z^n (k = k_eq / r^n), i.e. without
+    shear stresses and the θm shift; the Newton solve starts here.
+    """
+    r = wheel.radius
+    k = pressure_modulus(wheel, soil, options) / r**soil.n
+    three_minus_n = jnp.maximum(3.0 - soil.n, 0.1)
+    z = (3.0 * load / (three_minus_n * wheel.width * k * jnp.sqrt(wheel.diameter))) ** (2.0 / (2.0 * soil.n + 1.0))
+    return jnp.arccos(jnp.clip(1.0 - z / r, 0.0, 1.0 - 1e-12))
+
+
+@jax.custom_jvp
+def _solve_entry_angle(wheel, soil, load, slip, options):
+    """Safeguarded Newton on g(x) = ln W(e^x) − ln W, x = ln θf; returns (θf, g)."""
+    slope = jax.value_and_grad(_log_residual)
+
+    def evaluate(x):
+        g, dg = slope(x, wheel, soil, load, slip, options)
+        return g, dg
+
+    def step(x, g, dg, lo, hi):
+        newton = x - g / dg
+        inside = jnp.isfinite(newton) & (newton > lo) & (newton < hi)
+        # An overshoot past the axle first probes the axle itself: that settles at once
+        # whether the load can be carried at all.
+        probe_axle = (newton >= hi) & (hi == _LOG_AXLE)
+        return jnp.where(inside, newton, jnp.where(probe_axle, _LOG_AXLE, 0.5 * (lo + hi)))
+
+    def bracket(x, g, lo, hi):
+        return jnp.where(g < 0, x, lo), jnp.where(g > 0, x, hi)
+
+    def unfinished(state):
+        x, g, _, _, _, k = state
+        sinks = (x >= _LOG_AXLE) & (g < 0)
+        return (jnp.abs(g) > _TOLERANCE) & ~sinks & (k < _MAX_ITERATIONS)
+
+    def body(state):
+        x, g, dg, lo, hi, k = state
+        x = step(x, g, dg, lo, hi)
+        g, dg = evaluate(x)
+        lo, hi = bracket(x, g, lo, hi)
+        return x, g, dg, lo, hi, k + 1
+
+    x0 = jnp.clip(jnp.log(bekker_entry_angle(wheel, soil, load, options)), _LOG_MIN, _LOG_AXLE)
+    g0, dg0 = evaluate(x0)
+    lo, hi = bracket(x0, g0, jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE))
+    x, g, *_ = jax.lax.while_loop(unfinished, body, (x0, g0, dg0, lo, hi, 0))
+    return jnp.exp(x), g
+
+
+@_solve_entry_angle.defjvp
+def _solve_entry_angle_jvp(primals, tangents):
+    theta_f, g = _solve_entry_angle(*primals)
+    wheel, soil, load, slip, options = primals
+
+    def residual(tf, *p):
+        return _log_residual(jnp.log(tf), *p)
+
+    _, d_params = jax.jvp(lambda *p: residual(theta_f, *p), primals, tangents)
+    d_theta = jax.grad(residual)(theta_f, *primals)
+    return (theta_f, g), (-d_params / d_theta, jnp.zeros_like(g))
+
+
+class Contact(eqx.Module):
+    """The contact state of a wheel rolling at slip i under load W.
+
+    **Fields:**
+
+    - `theta_f`: entry angle θf, rad.
+    - `theta_m`: angle of maximum stress θm, rad (Eq. 1).
+    - `theta_r`: exit angle θr, rad.
+    - `sinkage`: h = r(1 − cos θf), m.
+    - `rear_sinkage`: h1 = r(1 − cos θr), m.
+    - `residual`: ln W(θf) − ln W, the relative load-balance residual at the solution.
+    - `status`: 0 ok, 1 the load sinks the wheel past its axle, 2 not converged.
+    """
+
+    theta_f: jax.Array
+    theta_m: jax.Array
+    theta_r: jax.Array
+    sinkage: jax.Array
+    rear_sinkage: jax.Array
+    residual: jax.Array
+    status: jax.Array
+
+
+def contact(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()) -> Contact:
+    """Solve the load balance (Eq. 8) for the entry angle; no error on failure.
+
+    The status field says whether the solve succeeded; `rolling` and `evaluate` raise on
+    a bad status, sweeps report it.
+
+    **Arguments:**
+
+    - `wheel`, `soil`, `options`: model inputs.
+    - `load`: vertical load W, N.
+    - `slip`: slip ratio i, 0 <= i < 1.
+
+    **Returns:** a `Contact`.
+    """
+    theta_f, g = _solve_entry_angle(wheel, soil, load, slip, options)
+    theta_r = options.theta_r
+    converged = jnp.abs(g) <= _TOLERANCE * 10
+    sinks = (theta_f >= _AXLE * (1 - 1e-12)) & (g < 0)
+    status = jnp.where(converged, OK, jnp.where(sinks, SINKS_PAST_AXLE, NOT_CONVERGED))
+    r = wheel.radius
+    return Contact(
+        theta_f=theta_f,
+        theta_m=max_stress_angle(theta_f, slip, soil),
+        theta_r=theta_r,
+        sinkage=r * (1.0 - jnp.cos(theta_f)),
+        rear_sinkage=r * (1.0 - jnp.cos(theta_r)),
+        residual=g,
+        status=status.astype(jnp.int32),
+    )

@@ -1,0 +1,84 @@
+"""The whole model at one operating point: rolling, steering and the indices."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+
+from ._indices import comprehensive_index, steering_index, traction_index
+from ._params import Options, Soil, Wheel, ensure_in_range
+from ._rolling import RollingPerformance, check_operating_point, raise_on_status, rolling_state
+from ._steering import SteeringMoment, steering_moment_parts
+
+DEFAULT_YAW_DEG = 25.0
+
+
+class Performance(eqx.Module):
+    """Every output of the model at one operating point (SI).
+
+    **Fields:**
+
+    - `rolling`: `RollingPerformance` (θf, θm, sinkage, drawbar pull, bulldozing, torque).
+    - `steering`: `SteeringMoment` (its four parts; `.total` is M).
+    - `psi`, `eta_s`, `chi`: the indices Ψ, η_s, χ (Table 2, Eq. 27).
+    """
+
+    rolling: RollingPerformance
+    steering: SteeringMoment
+    psi: jax.Array
+    eta_s: jax.Array
+    chi: jax.Array
+
+    @property
+    def status(self):
+        return self.rolling.status
+
+    def as_dict(self) -> dict:
+        """Flat mapping of output name to value, the keys of `diffwheel evaluate --json`."""
+        r, s = self.rolling, self.steering
+        return {
+            "theta_f": r.theta_f, "theta_m": r.theta_m, "sinkage": r.sinkage,
+            "drawbar_pull": r.drawbar_pull, "bulldozing_resistance": r.bulldozing_resistance,
+            "torque": r.torque, "steering_moment": s.total,
+            "steering_moment_parts": {
+                "shear": s.shear, "longitudinal": s.longitudinal,
+                "lateral_bulldozing": s.lateral_bulldozing, "lateral_friction": s.lateral_friction,
+            },
+            "psi": self.psi, "eta_s": self.eta_s, "chi": self.chi,
+        }
+
+
+def performance_state(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Options()) -> Performance:
+    """`evaluate` without run-time checks: infeasible points carry a status instead."""
+    rolling = rolling_state(wheel, soil, load, slip, options)
+    steering = steering_moment_parts(rolling.contact, wheel, soil, yaw, options)
+    psi = traction_index(rolling.drawbar_pull, rolling.torque, load, slip, wheel.diameter,
+                         options.psi_slip_power)
+    eta_s = steering_index(steering.total, load, wheel.diameter)
+    chi = comprehensive_index(psi, eta_s, options.A1, options.A2)
+    return Performance(rolling=rolling, steering=steering, psi=psi, eta_s=eta_s, chi=chi)
+
+
+def evaluate(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Options()) -> Performance:
+    """Rolling performance, steering resistance moment and the indices Ψ, η_s, χ.
+
+    The wheel rolls at slip i under load W (Eqs. 1–12); stopped there, it yaws by β
+    (Eqs. 13–26); the indices follow (Table 2, Eq. 27). jit-, vmap- and grad-compatible
+    in every argument.
+
+    **Arguments:**
+
+    - `wheel`: diameter and width, m.
+    - `soil`: soil parameters.
+    - `load`: vertical load W, N (> 0).
+    - `slip`: slip ratio i, 0 <= i < 1.
+    - `yaw`: steering yaw angle β, rad, 0 < β < π/2 (the paper: 25°).
+    - `options`: model readings (`Options()` is MODEL.md's reference).
+
+    **Returns:** a `Performance`. Raises a run-time error naming the parameter if an input
+    is out of range or the load sinks the wheel past its axle.
+    """
+    load, slip = check_operating_point(load, slip)
+    yaw = ensure_in_range(yaw, "yaw_deg", scale=180.0 / 3.141592653589793)
+    out = performance_state(wheel, soil, load, slip, yaw, options)
+    return raise_on_status(out, out.status)

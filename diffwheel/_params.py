@@ -1,0 +1,400 @@
+"""Model inputs as equinox pytrees: soil, wheel, options; ranges, presets, TOML.
+
+Every float field is a pytree leaf, so any of them can be traced, vmapped or
+differentiated. Concrete values are range-checked when a module is built; traced
+values are checked at run time by the model (`check_operating_point`) or reported
+through a status output by sweeps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+class ParameterError(ValueError):
+    """A parameter is outside its allowed range; the message names it and the range."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Bound:
+    """Allowed interval of one parameter, in the unit users give it in."""
+
+    lo: float
+    hi: float
+    lo_closed: bool
+    hi_closed: bool
+    unit: str
+
+    def contains(self, x, xp=np):
+        """Elementwise: is `x` finite and inside? `xp` is numpy or jax.numpy."""
+        above = x >= self.lo if self.lo_closed else x > self.lo
+        below = x <= self.hi if self.hi_closed else x < self.hi
+        return xp.isfinite(x) & above & below
+
+    def describe(self) -> str:
+        lo = "-inf" if self.lo == -math.inf else f"{self.lo:g}"
+        hi = "inf" if self.hi == math.inf else f"{self.hi:g}"
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{'[' if self.lo_closed else '('}{lo}, {hi}{']' if self.hi_closed else ')'}{unit}"
+
+
+def _b(lo, hi, lo_closed, hi_closed, unit):
+    return Bound(lo, hi, lo_closed, hi_closed, unit)
+
+
+_INF = math.inf
+# One table of ranges, used by module construction, the run-time checks and the CLI.
+BOUNDS: dict[str, Bound] = {
+    "diameter": _b(0, _INF, False, False, "m"),
+    "width": _b(0, _INF, False, False, "m"),
+    "load": _b(0, _INF, False, False, "N"),
+    "slip": _b(0, 1, True, False, ""),
+    "yaw_deg": _b(0, 90, False, False, "deg"),
+    "n": _b(0, _INF, False, False, ""),
+    "kc": _b(0, _INF, True, False, "N/m^(n+1)"),
+    "kphi": _b(0, _INF, True, False, "N/m^(n+2)"),
+    "c": _b(0, _INF, True, False, "Pa"),
+    "phi_deg": _b(0, 90, False, False, "deg"),
+    "K": _b(0, _INF, False, False, "m"),
+    "c1": _b(0, 1, False, False, ""),
+    "c2": _b(0, 1, True, False, ""),
+    "gamma": _b(0, _INF, True, False, "N/m^3"),
+    "K_lateral": _b(0, _INF, False, False, "m"),
+    "theta_r_deg": _b(-90, 0, False, True, "deg"),
+    "xi": _b(0, 1, False, True, ""),
+    "A1": _b(0, _INF, True, False, ""),
+    "A2": _b(0, _INF, True, False, ""),
+}
+PRESSURE_LAWS = ("bekker", "paper")
+PSI_SLIP_POWERS = (1, 2)
+
+
+def range_message(name: str, value: Any = None) -> str:
+    """One line naming `name`, its allowed range and (if given) the offending value."""
+    got = "" if value is None else f", got {value}"
+    return f"{name} must be a finite number in {BOUNDS[name].describe()}{got}"
+
+
+def _concrete(x):
+    """`x` as a NumPy array, or None if it is a tracer (checked later, at run time)."""
+    try:
+        return np.asarray(x, dtype=float)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return None
+
+
+def check_value(name: str, value, scale: float = 1.0) -> None:
+    """Raise `ParameterError` if a concrete `value` (times `scale`) leaves BOUNDS[name]."""
+    x = _concrete(value)
+    if x is None:
+        return
+    x = x * scale
+    bad = ~BOUNDS[name].contains(x)
+    if np.any(bad):
+        shown = x[bad].flat[0] if x.ndim else x
+        raise ParameterError(range_message(name, f"{float(shown):g}"))
+
+
+def ensure_in_range(x, name: str, scale: float = 1.0):
+    """`x` unchanged, with a run-time error (under jit too) if x·scale leaves BOUNDS[name]."""
+    x = jnp.asarray(x, dtype=jnp.float64)
+    return eqx.error_if(x, ~BOUNDS[name].contains(x * scale, xp=jnp), range_message(name))
+
+
+def _f(**kw):
+    return eqx.field(converter=lambda v: jnp.asarray(v, dtype=jnp.float64), **kw)
+
+
+class Soil(eqx.Module):
+    """Bekker–Wong soil parameters (SI).
+
+    **Arguments:**
+
+    - `n`: sinkage exponent (–).
+    - `kc`: cohesive modulus of deformation, N/m^(n+1).
+    - `kphi`: frictional modulus of deformation, N/m^(n+2).
+    - `c`: cohesion, Pa.
+    - `phi`: internal friction angle, rad (use `Soil.from_degrees` to give it in degrees).
+    - `K`: shear deformation modulus of the rim (Janosi–Hanamoto), m.
+    - `c1`, `c2`: coefficients of the maximum-stress angle θm = (c1 + c2·i)·θf (Eq. 1).
+    - `gamma`: unit weight of the soil, N/m³ (density × the gravity of the test).
+    - `K_lateral`: shear deformation modulus of the side walls, m.
+    """
+
+    n: jax.Array = _f()
+    kc: jax.Array = _f()
+    kphi: jax.Array = _f()
+    c: jax.Array = _f()
+    phi: jax.Array = _f()
+    K: jax.Array = _f()
+    c1: jax.Array = _f()
+    c2: jax.Array = _f()
+    gamma: jax.Array = _f()
+    K_lateral: jax.Array = _f()
+
+    def __check_init__(self):
+        for name in ("n", "kc", "kphi", "c", "K", "c1", "c2", "gamma", "K_lateral"):
+            check_value(name, getattr(self, name))
+        check_value("phi_deg", self.phi, scale=180 / math.pi)
+        c1, c2 = _concrete(self.c1), _concrete(self.c2)
+        if c1 is not None and c2 is not None and np.any(c1 + c2 >= 1):
+            raise ParameterError(
+                "c2 must be in [0, 1 - c1) so that theta_m stays below theta_f at every slip, "
+                f"got c1 + c2 = {float(np.max(c1 + c2)):g}"
+            )
+
+    @classmethod
+    def from_degrees(cls, *, phi_deg, **kwargs) -> Soil:
+        """Build a soil with the friction angle in degrees."""
+        return cls(phi=jnp.deg2rad(jnp.asarray(phi_deg, dtype=jnp.float64)), **kwargs)
+
+
+class Wheel(eqx.Module):
+    """A rigid cylindrical wheel.
+
+    **Arguments:**
+
+    - `diameter`: D, m.
+    - `width`: B, m.
+    """
+
+    diameter: jax.Array = _f()
+    width: jax.Array = _f()
+
+    def __check_init__(self):
+        check_value("diameter", self.diameter)
+        check_value("width", self.width)
+
+    @property
+    def radius(self) -> jax.Array:
+        return 0.5 * self.diameter
+
+
+class Options(eqx.Module):
+    """Model readings and evaluation settings; the defaults are MODEL.md's reference.
+
+    **Arguments:**
+
+    - `pressure`: `"bekker"` (k_eq = (kc/B + kφ)·r^n, reference) or `"paper"` (the printed
+      Eq. 3, (kc + kφ·B)(D/2B)^n).
+    - `bulldozing`: subtract the bulldozing resistance R_B (Eqs. 11–12) from the drawbar pull.
+    - `theta_r`: exit angle θr <= 0, rad (0: no rebound).
+    - `xi`: ratio ξ of the steering to the rolling contact area, (0, 1] (Eq. 15).
+    - `A1`, `A2`: weights of Ψ and η_s in χ (Eq. 27).
+    - `psi_slip_power`: power of (1 − i) in Ψ: 2 as printed (reference) or 1.
+    - `nodes`: Gauss–Legendre nodes per contact region (see `diffwheel.quadrature`).
+    """
+
+    pressure: str = eqx.field(static=True, default="bekker")
+    bulldozing: bool = eqx.field(static=True, default=True)
+    theta_r: jax.Array = _f(default=0.0)
+    xi: jax.Array = _f(default=1.0)
+    A1: jax.Array = _f(default=0.7)
+    A2: jax.Array = _f(default=0.3)
+    psi_slip_power: int = eqx.field(static=True, default=2)
+    nodes: int = eqx.field(static=True, default=16)
+
+    def __check_init__(self):
+        if self.pressure not in PRESSURE_LAWS:
+            raise ParameterError(f"pressure must be one of {', '.join(PRESSURE_LAWS)}, got {self.pressure!r}")
+        if self.psi_slip_power not in PSI_SLIP_POWERS:
+            raise ParameterError(f"psi_slip_power must be 1 or 2, got {self.psi_slip_power!r}")
+        if not isinstance(self.bulldozing, bool):
+            raise ParameterError(f"bulldozing must be true or false, got {self.bulldozing!r}")
+        if not (isinstance(self.nodes, int) and 2 <= self.nodes <= 256):
+            raise ParameterError(f"nodes must be an integer in [2, 256], got {self.nodes!r}")
+        check_value("theta_r_deg", self.theta_r, scale=180 / math.pi)
+        for name in ("xi", "A1", "A2"):
+            check_value(name, getattr(self, name))
+
+
+# --- presets ----------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class SoilPreset:
+    """A published soil with the source of its values and what had to be assumed."""
+
+    name: str
+    values: dict
+    source: str
+    assumed: str
+
+    def soil(self) -> Soil:
+        return Soil.from_degrees(**self.values)
+
+
+_SAND_REECE = dict(c1=0.43, c2=0.32)   # Wong & Reece (1967), sand
+_CLAY_REECE = dict(c1=0.18, c2=0.32)   # Wong & Reece (1967), clay
+_EARTH_G = 9.81
+
+PRESETS: dict[str, SoilPreset] = {p.name: p for p in [
+    SoilPreset(
+        "liu2012",
+        dict(n=1.125, kc=779.13, kphi=1.38e6, c=179.71, phi_deg=32.05, K=0.01,
+             gamma=1600 * _EARTH_G, K_lateral=0.01, **_SAND_REECE),
+        "Liu et al. 2012, Table 1 (their soil bin, Liu et al. 2010)",
+        "K = K_lateral = 0.01 m (Wong/Janosi, sand), c1, c2 (Wong & Reece, sand), "
+        "gamma = 1600 kg/m^3 x 9.81 m/s^2 (MODEL.md)",
+    ),
+    SoilPreset(
+        "lll-dry-sand",
+        dict(n=1.1, kc=990, kphi=1.52843e6, c=1040, phi_deg=28, K=0.025,
+             gamma=1600 * _EARTH_G, K_lateral=0.025, **_SAND_REECE),
+        "Wong, Theory of Ground Vehicles: dry sand, Land Locomotion Lab",
+        "K = K_lateral = 0.025 m (Wong, loose sand), c1, c2 (Wong & Reece, sand), "
+        "gamma = 1600 kg/m^3 x 9.81 m/s^2",
+    ),
+    SoilPreset(
+        "lll-sandy-loam-15",
+        dict(n=0.7, kc=5270, kphi=1.51504e6, c=1720, phi_deg=29, K=0.01,
+             gamma=1700 * _EARTH_G, K_lateral=0.01, **_SAND_REECE),
+        "Wong, Theory of Ground Vehicles: sandy loam, LLL, 15 % moisture",
+        "K = K_lateral = 0.01 m, c1, c2 (Wong & Reece, sand), gamma = 1700 kg/m^3 x 9.81 m/s^2",
+    ),
+    SoilPreset(
+        "thailand-clay-38",
+        dict(n=0.5, kc=13190, kphi=6.9215e5, c=4140, phi_deg=13, K=0.006,
+             gamma=1800 * _EARTH_G, K_lateral=0.006, **_CLAY_REECE),
+        "Wong, Theory of Ground Vehicles: clayey soil, Thailand, 38 % moisture",
+        "K = K_lateral = 0.006 m (Wong, clay), c1, c2 (Wong & Reece, clay), "
+        "gamma = 1800 kg/m^3 x 9.81 m/s^2",
+    ),
+    SoilPreset(
+        "lete-sand",
+        dict(n=0.79, kc=1.02e5, kphi=5.301e6, c=1300, phi_deg=31.1, K=0.01,
+             gamma=1600 * _EARTH_G, K_lateral=0.01, **_SAND_REECE),
+        "Wong, Theory of Ground Vehicles: LETE sand",
+        "K = K_lateral = 0.01 m (Wong, firm sand), c1, c2 (Wong & Reece, sand), "
+        "gamma = 1600 kg/m^3 x 9.81 m/s^2",
+    ),
+    SoilPreset(
+        "lunar-nominal",
+        dict(n=1.0, kc=1400, kphi=8.2e5, c=170, phi_deg=35, K=0.018,
+             gamma=1600 * 1.62, K_lateral=0.018, **_SAND_REECE),
+        "Costes, Farmer & George 1972 (NASA TR R-401); Lunar Sourcebook ch. 9",
+        "K_lateral = K, c1, c2 (Wong & Reece, sand), gamma = 1600 kg/m^3 x 1.62 m/s^2 (Moon)",
+    ),
+    SoilPreset(
+        "ishigami2007-simulant",
+        dict(n=1.0, kc=1370, kphi=8.14e5, c=800, phi_deg=37.2, K=0.036,
+             gamma=1600 * _EARTH_G, K_lateral=0.036, **_SAND_REECE),
+        "Ishigami et al. 2007, J. Field Robotics (lunar simulant, soil bin on Earth)",
+        "K_lateral = K (their longitudinal K at beta = 0), c1, c2 (Wong & Reece, sand), "
+        "gamma = 1600 kg/m^3 x 9.81 m/s^2",
+    ),
+    SoilPreset(
+        "hit-lss1",
+        dict(n=1.10, kc=15600, kphi=2.4074e6, c=250, phi_deg=31.9, K=0.010,
+             gamma=1600 * _EARTH_G, K_lateral=0.010, **_SAND_REECE),
+        "Ding et al. 2015 (HIT-LSS1 lunar simulant, soil bin on Earth)",
+        "K_lateral = K, c1, c2 (Wong & Reece, sand), gamma = 1600 kg/m^3 x 9.81 m/s^2",
+    ),
+]}
+DEFAULT_SOIL = "liu2012"
+
+SOIL_KEYS = ("n", "kc", "kphi", "c", "phi_deg", "K", "c1", "c2", "gamma", "K_lateral")
+OPTION_KEYS = ("theta_r_deg", "xi", "A1", "A2", "psi_slip_power", "pressure", "bulldozing")
+SETTABLE_KEYS = SOIL_KEYS + OPTION_KEYS
+
+
+def soil_preset(name: str = DEFAULT_SOIL) -> Soil:
+    """The built-in soil `name` (see `PRESETS`; default: the paper's Table 1 sand)."""
+    if name not in PRESETS:
+        raise ParameterError(f"soil: unknown preset {name!r}; known: {', '.join(PRESETS)}")
+    return PRESETS[name].soil()
+
+
+def parse_setting(key: str, text: str) -> Any:
+    """Convert the text of `--set key=text` (or a TOML string) to the key's value type."""
+    if key not in SETTABLE_KEYS:
+        raise ParameterError(f"unknown parameter {key!r}; known: {', '.join(SETTABLE_KEYS)}")
+    if key == "pressure":
+        return text
+    if key == "bulldozing":
+        low = text.strip().lower()
+        if low not in ("true", "false"):
+            raise ParameterError(f"bulldozing must be true or false, got {text!r}")
+        return low == "true"
+    if key == "psi_slip_power":
+        try:
+            return int(text)
+        except ValueError:
+            raise ParameterError(f"psi_slip_power must be 1 or 2, got {text!r}") from None
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"{key} must be a number, got {text!r}") from None
+
+
+def build_inputs(settings: dict | None = None, soil: str | Soil = DEFAULT_SOIL,
+                 **option_overrides) -> tuple[Soil, Options]:
+    """A `(Soil, Options)` pair from a preset (or soil) and the flat `--set` keys.
+
+    **Arguments:**
+
+    - `settings`: mapping of keys in `SETTABLE_KEYS` to values (angles in degrees).
+    - `soil`: preset name or a `Soil` that the soil keys override.
+    - `option_overrides`: further `Options` fields (e.g. `nodes`).
+
+    **Returns:** `(soil, options)`, validated.
+    """
+    settings = dict(settings or {})
+    unknown = set(settings) - set(SETTABLE_KEYS)
+    if unknown:
+        raise ParameterError(f"unknown parameter {sorted(unknown)[0]!r}; known: {', '.join(SETTABLE_KEYS)}")
+    base = soil_preset(soil) if isinstance(soil, str) else soil
+    values = {k: getattr(base, k) for k in SOIL_KEYS if k != "phi_deg"}
+    values["phi"] = base.phi
+    for k in SOIL_KEYS:
+        if k in settings:
+            if k == "phi_deg":
+                check_value("phi_deg", settings[k])
+                values["phi"] = np.deg2rad(float(settings[k]))
+            else:
+                values[k] = settings[k]
+    opts = dict(option_overrides)
+    for k in OPTION_KEYS:
+        if k in settings:
+            if k == "theta_r_deg":
+                check_value("theta_r_deg", settings[k])
+                opts["theta_r"] = np.deg2rad(float(settings[k]))
+            else:
+                opts[k] = settings[k]
+    return Soil(**values), Options(**opts)
+
+
+def load_toml(path: str | Path) -> dict:
+    """Read a soil/options TOML file: the `--set` keys, plus an optional `preset` name.
+
+    Keys the file does not give come from `preset` (default: the paper's soil).
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ParameterError(f"soil file {path}: no such file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ParameterError(f"soil file {path}: not valid TOML ({err})") from None
+    out = {}
+    for key, value in data.items():
+        if key == "preset":
+            continue
+        if key not in SETTABLE_KEYS:
+            raise ParameterError(f"soil file {path}: unknown key {key!r}; known: {', '.join(SETTABLE_KEYS)}")
+        expected = {"pressure": str, "bulldozing": bool, "psi_slip_power": int}.get(key, (int, float))
+        if isinstance(value, bool) and expected is not bool or not isinstance(value, expected):
+            raise ParameterError(f"soil file {path}: {key} has the wrong type ({type(value).__name__})")
+        out[key] = float(value) if expected == (int, float) else value
+    preset = data.get("preset", DEFAULT_SOIL)
+    if not isinstance(preset, str):
+        raise ParameterError(f"soil file {path}: preset must be a string")
+    return {"preset": preset, "settings": out}

@@ -1,0 +1,103 @@
+"""The rolling wheel: drawbar pull, driving torque, sinkage, bulldozing (Eqs. 8–12)."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._contact import NOT_CONVERGED, SINKS_PAST_AXLE, Contact, contact, rim_integrals
+from ._params import Options, Soil, Wheel, ensure_in_range
+from ._stress import passive_pressure
+
+
+class RollingPerformance(eqx.Module):
+    """Outputs of the rolling-wheel model.
+
+    **Fields:**
+
+    - `contact`: the solved `Contact` (θf, θm, θr, sinkage, residual, status).
+    - `drawbar_pull`: P_D, N (Eq. 9; net of R_B when bulldozing is on).
+    - `bulldozing_resistance`: R_B, N (Eqs. 11–12), reported whether or not subtracted.
+    - `torque`: driving torque T, N·m (Eq. 10).
+    """
+
+    contact: Contact
+    drawbar_pull: jax.Array
+    bulldozing_resistance: jax.Array
+    torque: jax.Array
+
+    @property
+    def theta_f(self):
+        return self.contact.theta_f
+
+    @property
+    def theta_m(self):
+        return self.contact.theta_m
+
+    @property
+    def sinkage(self):
+        return self.contact.sinkage
+
+    @property
+    def status(self):
+        return self.contact.status
+
+
+def bulldozing_resistance(sinkage, wheel: Wheel, soil: Soil):
+    """Bulldozing resistance of the rim pushing soil ahead of it (Eqs. 11–12), N.
+
+    R_B = B (0.67·c·h·Kpc + 0.5·γ·h²·Kpγ), factors at δ = arctan(2 tan φ / 3); see
+    `passive_pressure` and `bearing_factors` for how the printed Eq. 11 is read.
+
+    **Arguments:** `sinkage` h, m; `wheel`; `soil`.
+    """
+    return wheel.width * passive_pressure(sinkage, soil)
+
+
+def rolling_state(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()) -> RollingPerformance:
+    """Rolling outputs without run-time checks: infeasible points carry a status.
+
+    Use `rolling_performance` unless a bad status must not stop the computation (sweeps).
+    """
+    state = contact(wheel, soil, load, slip, options)
+    _, horizontal, torque = rim_integrals(state.theta_f, wheel, soil, slip, options)
+    resistance = bulldozing_resistance(state.sinkage, wheel, soil)
+    pull = horizontal - resistance if options.bulldozing else horizontal
+    return RollingPerformance(contact=state, drawbar_pull=pull, bulldozing_resistance=resistance, torque=torque)
+
+
+def check_operating_point(load, slip):
+    """`(load, slip)` with run-time range checks that raise under jit too."""
+    return ensure_in_range(load, "load"), ensure_in_range(slip, "slip")
+
+
+def raise_on_status(tree, status):
+    """`tree` unchanged, with a run-time error if any `status` is not ok."""
+    tree = eqx.error_if(tree, status == SINKS_PAST_AXLE,
+                        "load: the wheel sinks past its axle (theta_f reaches 90 deg) before it carries "
+                        "this load; reduce the load or enlarge the wheel")
+    return eqx.error_if(tree, status == NOT_CONVERGED, "theta_f: the load-balance solve did not converge")
+
+
+def rolling_performance(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()) -> RollingPerformance:
+    """Drawbar pull, driving torque, sinkage and bulldozing of a rigid wheel (Eqs. 1–12).
+
+    The entry angle solves the load balance W = r·B ∫(σ cos θ + τ sin θ) dθ (Eq. 8); then
+    P_D = r·B ∫(τ cos θ − σ sin θ) dθ − R_B (Eq. 9) and T = r²·B ∫ τ dθ (Eq. 10). Works
+    under jit, vmap and grad in every argument.
+
+    **Arguments:**
+
+    - `wheel`: diameter D and width B, m.
+    - `soil`: soil parameters.
+    - `load`: vertical load W, N (> 0).
+    - `slip`: slip ratio i (Eq. 2), 0 <= i < 1.
+    - `options`: model readings (`Options()` is MODEL.md's reference).
+
+    **Returns:** a `RollingPerformance`. Raises a run-time error naming the parameter if
+    the load or slip is out of range or the load sinks the wheel past its axle.
+    """
+    load, slip = check_operating_point(load, slip)
+    out = rolling_state(wheel, soil, load, slip, options)
+    return raise_on_status(out, out.status)

@@ -1,0 +1,361 @@
+"""Independent reference implementation (test oracle) of the wheel–soil model.
+
+Written in plain NumPy/SciPy directly from ``/work/shared/MODEL.md`` (the reading
+of Liu et al., Information Technology Journal 11(2), 2012, with its misprints
+resolved).  It shares no code with, and was written without reading, the
+production model in ``diffwheel``: agreement between the two is evidence that both
+implement MODEL.md, not that they share a mistake.
+
+Numerical method
+----------------
+* Every quantity that MODEL.md writes as an integral is evaluated by adaptive
+  Gauss–Kronrod quadrature (``scipy.integrate.quad``, QUADPACK QAGS) at
+  ``epsabs=0, epsrel=1e-13``; double integrals are nested ``quad`` calls.  The
+  θ-integrals are split at θm (where σ has a kink) and, for the steering moment, at
+  θ = 0 when θr < 0 (where l = sqrt(y² + (r sin θ)²) has a kink at y = 0).  The
+  endpoint behaviour σ ~ (θf − θ)^n and σ ~ (θ − θr)^n is an integrable algebraic
+  singularity, which QAGS's extrapolation handles.
+* The entry angle θf is found with ``scipy.optimize.brentq`` (xtol=1e-15,
+  rtol=4·eps).
+* Differences of nearby cosines and sines are evaluated in product form,
+  cos a − cos b = 2 sin((a+b)/2) sin((b−a)/2), so that σ and j keep full relative
+  accuracy near the ends of the contact arc.
+* Nothing is cached between calls: every result depends only on the arguments.
+
+Conventions are MODEL.md's: SI units, angles in radians, θ measured from
+bottom-dead-centre and positive towards the direction of travel, θf the entry
+angle, θr <= 0 the exit angle, slip 0 <= i < 1.
+"""
+
+import math
+
+import numpy as np
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+__all__ = ["SOIL_TABLE1", "load_capacity", "entry_angle", "rolling", "steering", "indices"]
+
+SOIL_TABLE1 = dict(n=1.125, kc=779.13, kphi=1.38e6, c=179.71, phi=np.deg2rad(32.05),
+                   K=0.01, c1=0.43, c2=0.32, gamma=15696.0, K_lateral=0.01)
+"""Table 1 of the paper plus the values MODEL.md adds (K, c1, c2, γ, K_lateral); φ in rad."""
+
+_EPSREL = 1e-13     # relative tolerance of every quad call (epsabs = 0)
+_LIMIT = 400        # maximum number of subintervals per quad call
+_ERR_ACCEPT = 1e-11  # a quad call whose error estimate exceeds this (relative) is an error
+_THETA_TINY = 1e-9  # lower end of the θf bracket above max(θr, 0)
+
+
+def _quad(f, a, b, args=()):
+    """∫_a^b f dx by QAGS at epsabs=0, epsrel=_EPSREL.
+
+    QUADPACK may flag (ier != 0) that round-off prevents it from certifying the
+    requested 1e-13; that is accepted as long as its own error estimate stays below
+    _ERR_ACCEPT relative.  Anything worse raises RuntimeError, so the oracle never
+    silently returns an inaccurate number.
+    """
+    if b <= a:
+        return 0.0
+    val, err, _info, *msg = quad(f, a, b, args=args, epsabs=0.0, epsrel=_EPSREL,
+                                 limit=_LIMIT, full_output=1)
+    if err > _ERR_ACCEPT * abs(val):
+        raise RuntimeError(f"quad failed on [{a}, {b}]: value {val}, error estimate {err}"
+                           + (f": {msg[0]}" if msg else ""))
+    return val
+
+
+# ---------------------------------------------------------------------------
+# Soil and wheel constants
+# ---------------------------------------------------------------------------
+
+def _k_eq(D, B, soil, pressure):
+    """Pressure coefficient of Eqs. 3–4.
+
+    "bekker" (reference): k_eq = (kc/B + kφ) r^n.
+    "paper"  (printed Eq. 3): k_eq = (kc + kφ B) (D/(2B))^n.
+    """
+    r, n = 0.5 * D, soil["n"]
+    if pressure == "bekker":
+        return (soil["kc"] / B + soil["kphi"]) * r ** n
+    if pressure == "paper":
+        return (soil["kc"] + soil["kphi"] * B) * (D / (2.0 * B)) ** n
+    raise ValueError(f"pressure must be 'bekker' or 'paper', not {pressure!r}")
+
+
+def _passive_factors(phi):
+    """(Kpc, Kpγ) of Eqs. 11–12, all Terzaghi factors taken at δ = arctan(2 tan φ / 3).
+
+    Nq = exp(2(3π/4 − δ/2) tan δ) / (2 cos²(π/4 + δ/2)),  Nc = (Nq − 1) cot δ,
+    Nγ = 2 (Nq + 1) tan δ / (1 + 0.4 sin 4δ),
+    Kpc = (Nc − tan δ) cos² δ,  Kpγ = (2 Nγ / tan δ + 1) cos² δ.
+    """
+    delta = math.atan(2.0 * math.tan(phi) / 3.0)
+    td = math.tan(delta)
+    cd2 = math.cos(delta) ** 2
+    Nq = math.exp(2.0 * (0.75 * math.pi - 0.5 * delta) * td) / (
+        2.0 * math.cos(0.25 * math.pi + 0.5 * delta) ** 2)
+    Nc = (Nq - 1.0) / td
+    Ngamma = 2.0 * (Nq + 1.0) * td / (1.0 + 0.4 * math.sin(4.0 * delta))
+    Kpc = (Nc - td) * cd2
+    Kpgamma = (2.0 * Ngamma / td + 1.0) * cd2
+    return Kpc, Kpgamma
+
+
+def _passive_pressure(z, soil):
+    """p(z) = 0.67 c z Kpc + 0.5 γ z² Kpγ: bulldozing force per unit width at depth z (Eqs. 11, 17)."""
+    Kpc, Kpgamma = _passive_factors(soil["phi"])
+    return 0.67 * soil["c"] * z * Kpc + 0.5 * soil["gamma"] * z * z * Kpgamma
+
+
+def _check_theta_r(theta_r):
+    if theta_r > 0.0:
+        raise ValueError(f"theta_r must be <= 0 (exit angle), got {theta_r}")
+
+
+# ---------------------------------------------------------------------------
+# Rolling wheel: stresses (Eqs. 1, 3–7)
+# ---------------------------------------------------------------------------
+#
+# Both stress branches are written through u = θf − ϑ, where ϑ is the angle whose
+# cosine enters the pressure law:
+#   front (θm <= θ <= θf): ϑ = θ,                         u = θf − θ
+#   rear  (θr <= θ <  θm): ϑ = θf − (θ−θr)/(θm−θr)(θf−θm), u = (θ−θr)(θf−θm)/(θm−θr)
+# and cos ϑ − cos θf = 2 sin(θf − u/2) sin(u/2).
+
+def _sigma_u(u, theta_f, k_eq, n):
+    """Radial stress k_eq (cos(θf − u) − cos θf)^n (Eqs. 3–4) as a function of u = θf − ϑ."""
+    if u <= 0.0:
+        return 0.0
+    base = 2.0 * math.sin(theta_f - 0.5 * u) * math.sin(0.5 * u)
+    return k_eq * base ** n if base > 0.0 else 0.0
+
+
+def _u_of_theta(theta, g):
+    """u(θ) for the branch that contains θ (front iff θ >= θm)."""
+    if theta >= g["theta_m"]:
+        return g["theta_f"] - theta
+    return (theta - g["theta_r"]) * g["rear_scale"]
+
+
+def _sigma(theta, g):
+    """Rolling radial stress σ(θ), Eqs. 3 (front) and 4 (rear)."""
+    return _sigma_u(_u_of_theta(theta, g), g["theta_f"], g["k_eq"], g["n"])
+
+
+def _tau(theta, g):
+    """Rolling shear stress τ(θ) = (c + σ tan φ)(1 − exp(−j/K)), Eqs. 5–7, with
+    j(θ) = r[(θf − θ) − (1 − i)(sin θf − sin θ)]."""
+    theta_f = g["theta_f"]
+    u = theta_f - theta
+    j = g["r"] * (u - g["one_minus_i"] * 2.0 * math.cos(theta_f - 0.5 * u) * math.sin(0.5 * u))
+    return (g["c"] + _sigma(theta, g) * g["tan_phi"]) * -math.expm1(-j / g["K"])
+
+
+def _geometry(D, B, slip, soil, pressure, theta_f, theta_r):
+    """Everything the stress functions need at a given entry angle θf (θm from Eq. 1)."""
+    theta_m = (soil["c1"] + soil["c2"] * slip) * theta_f
+    if not theta_r < theta_m <= theta_f:
+        raise ValueError(f"need theta_r < theta_m <= theta_f, got {theta_r}, {theta_m}, {theta_f}")
+    return dict(r=0.5 * D, B=B, n=soil["n"], k_eq=_k_eq(D, B, soil, pressure),
+                c=soil["c"], tan_phi=math.tan(soil["phi"]), K=soil["K"],
+                one_minus_i=1.0 - slip, theta_f=theta_f, theta_m=theta_m, theta_r=theta_r,
+                rear_scale=(theta_f - theta_m) / (theta_m - theta_r))
+
+
+def _rim_integral(f, g):
+    """∫_{θr}^{θf} f(θ, g) dθ split at θm (Eqs. 8–10)."""
+    return (_quad(f, g["theta_r"], g["theta_m"], (g,))
+            + _quad(f, g["theta_m"], g["theta_f"], (g,)))
+
+
+def _w_integrand(theta, g):
+    return _sigma(theta, g) * math.cos(theta) + _tau(theta, g) * math.sin(theta)
+
+
+def _p_integrand(theta, g):
+    return _tau(theta, g) * math.cos(theta) - _sigma(theta, g) * math.sin(theta)
+
+
+# ---------------------------------------------------------------------------
+# Rolling wheel: public API
+# ---------------------------------------------------------------------------
+
+def load_capacity(D, B, slip, soil, pressure="bekker", theta_r=0.0, theta_f=np.pi / 2):
+    """Vertical load W(θf) = r B ∫_{θr}^{θf} (σ cos θ + τ sin θ) dθ (Eq. 8) at entry angle θf.
+
+    The integral is split at θm = (c1 + c2 i) θf (Eq. 1).  Returns W in N.
+    """
+    _check_theta_r(theta_r)
+    g = _geometry(D, B, slip, soil, pressure, float(theta_f), float(theta_r))
+    return g["r"] * B * _rim_integral(_w_integrand, g)
+
+
+def entry_angle(D, B, W, slip, soil, pressure="bekker", theta_r=0.0):
+    """Entry angle θf (rad) solving load_capacity(θf) = W (Eq. 8).
+
+    brentq on [max(θr, 0) + 1e-9, π/2] with xtol=1e-15, rtol=4·eps.  Raises
+    ValueError if W exceeds the capacity at θf = π/2 (the wheel sinks to its axle).
+    """
+    _check_theta_r(theta_r)
+    theta_r = float(theta_r)
+
+    def residual(theta_f):
+        return load_capacity(D, B, slip, soil, pressure, theta_r, theta_f) - W
+
+    hi = 0.5 * math.pi
+    f_hi = residual(hi)
+    if f_hi < 0.0:
+        raise ValueError(f"load W={W} N exceeds the capacity {f_hi + W} N at theta_f = pi/2 "
+                         "(the wheel sinks to its axle)")
+    if f_hi == 0.0:
+        return hi
+    lo = max(theta_r, 0.0) + _THETA_TINY
+    return brentq(residual, lo, hi, xtol=1e-15, rtol=4.0 * np.finfo(float).eps, maxiter=200)
+
+
+def _rolling_at(D, B, slip, soil, pressure, bulldozing, theta_f, theta_r):
+    """Rolling outputs (Eqs. 9–12) at a known entry angle θf."""
+    g = _geometry(D, B, slip, soil, pressure, theta_f, theta_r)
+    r = g["r"]
+    h = r * (1.0 - math.cos(theta_f))
+    R_B = B * _passive_pressure(h, soil)                       # Eq. 12
+    P_D = r * B * _rim_integral(_p_integrand, g)               # Eq. 9
+    if bulldozing:
+        P_D -= R_B
+    T = r * r * B * _rim_integral(_tau, g)                     # Eq. 10
+    return dict(theta_f=theta_f, theta_m=g["theta_m"], sinkage=h, drawbar_pull=P_D,
+                bulldozing_resistance=R_B, torque=T)
+
+
+def rolling(D, B, W, slip, soil, pressure="bekker", bulldozing=True, theta_r=0.0):
+    """Driven wheel rolling at slip i under load W (Eqs. 1–12).
+
+    Solves Eq. 8 for θf, then returns a dict:
+      theta_f, theta_m (rad); sinkage h = r(1 − cos θf) (m);
+      drawbar_pull P_D = r B ∫(τ cos θ − σ sin θ) dθ − R_B (N; R_B subtracted iff bulldozing);
+      bulldozing_resistance R_B = B(0.67 c h Kpc + 0.5 γ h² Kpγ) (N, always reported);
+      torque T = r² B ∫ τ dθ (N m).
+    """
+    theta_f = entry_angle(D, B, W, slip, soil, pressure, theta_r)
+    return _rolling_at(D, B, slip, soil, pressure, bulldozing, theta_f, float(theta_r))
+
+
+# ---------------------------------------------------------------------------
+# Steering wheel at rest (Eqs. 13–26)
+# ---------------------------------------------------------------------------
+
+def _rim_shear_y(y, a, tan_beta, K):
+    """l (1 − exp(−j_s/K)) with l = sqrt(y² + a²), j_s = l tan β (Eq. 14)."""
+    l = math.hypot(y, a)
+    return l * -math.expm1(-l * tan_beta / K)
+
+
+def _rim_shear_theta(theta, g, xi, half_B, tan_beta):
+    """ξ r ∫_{−B/2}^{B/2} τ_s l dy at rim angle θ (integrand of Eq. 16 after the y-integral).
+
+    τ_s = (c + σ_s tan φ)(1 − exp(−j_s/K)), σ_s = σ/ξ (Eq. 13, 15).  The factor
+    (c + σ_s tan φ) does not depend on y and the remaining y-integrand is even in y,
+    so the y-integral is 2 ∫_0^{B/2} (split at y = 0, where l has its kink at θ = 0).
+    """
+    a = g["r"] * math.sin(theta)
+    y_part = 2.0 * _quad(_rim_shear_y, 0.0, half_B, (a, tan_beta, g["K"]))
+    return xi * g["r"] * (g["c"] + _sigma(theta, g) / xi * g["tan_phi"]) * y_part
+
+
+def _shear_moment(g, xi, tan_beta):
+    """Mτ = ξ ∫_{−B/2}^{B/2} ∫_{θr}^{θf} τ_s l r dθ dy (Eq. 16).
+
+    Outer θ-integral split at θm and, if θr < 0, at 0; inner y-integral as in
+    _rim_shear_theta.
+    """
+    breaks = [g["theta_r"]] + ([0.0] if g["theta_r"] < 0.0 else []) + [g["theta_m"], g["theta_f"]]
+    args = (g, xi, 0.5 * g["B"], tan_beta)
+    return sum(_quad(_rim_shear_theta, a, b, args) for a, b in zip(breaks[:-1], breaks[1:]))
+
+
+def _sigma_lateral(z, z_surface, base, gamma_Kpgamma):
+    """σ_lat = 0.67 c Kpc + γ d Kpγ, depth d = (h − r) − z (Eq. 19)."""
+    return base + gamma_Kpgamma * (z_surface - z)
+
+
+def _tau_lateral_z(z, z_surface, base, gamma_Kpgamma, c, tan_phi):
+    """c + σ_lat tan φ: the z-dependent factor of τ_f (Eq. 22)."""
+    return c + _sigma_lateral(z, z_surface, base, gamma_Kpgamma) * tan_phi
+
+
+def _lower_z(x, r):
+    """Bottom of the side disc, z = −sqrt(r² − x²)."""
+    return -math.sqrt(max((r - x) * (r + x), 0.0))
+
+
+def _msb_x(x, r, z_surface, base, gamma_Kpgamma):
+    """x ∫_{−sqrt(r²−x²)}^{h−r} σ_lat dz (integrand of Eq. 21)."""
+    return x * _quad(_sigma_lateral, _lower_z(x, r), z_surface, (z_surface, base, gamma_Kpgamma))
+
+
+def _msf_x(x, r, z_surface, base, gamma_Kpgamma, c, tan_phi, half_B, tan_beta, K_lat):
+    """∫ τ_f dz at abscissa x, τ_f = (c + σ_lat tan φ)(1 − exp(−j_lat/λ)),
+    j_lat = ρ tan β, ρ = sqrt(x² + (B/2)²) (Eqs. 22–23)."""
+    rho = math.hypot(x, half_B)
+    shear = -math.expm1(-rho * tan_beta / K_lat)
+    return shear * _quad(_tau_lateral_z, _lower_z(x, r), z_surface,
+                         (z_surface, base, gamma_Kpgamma, c, tan_phi))
+
+
+def _steering_at(D, B, slip, yaw, soil, pressure, theta_f, theta_r, xi):
+    """Steering resistance moments (Eqs. 13–26) at a known entry angle θf."""
+    g = _geometry(D, B, slip, soil, pressure, theta_f, theta_r)
+    r = g["r"]
+    tan_beta = math.tan(yaw)
+    h = r * (1.0 - math.cos(theta_f))
+    h1 = r * (1.0 - math.cos(theta_r))
+
+    M_tau = _shear_moment(g, xi, tan_beta)                                   # Eq. 16
+
+    M_long = B * B / 8.0 * (_passive_pressure(h, soil) + _passive_pressure(h1, soil))  # Eq. 18
+
+    Kpc, Kpgamma = _passive_factors(soil["phi"])
+    z_surface = h - r
+    base = 0.67 * soil["c"] * Kpc
+    x_f = r * math.sin(theta_f)
+    M_SB = 2.0 * _quad(_msb_x, 0.0, x_f, (r, z_surface, base, soil["gamma"] * Kpgamma))  # Eq. 21
+    M_SF = B * _quad(_msf_x, 0.0, x_f,                                                    # Eq. 24
+                     (r, z_surface, base, soil["gamma"] * Kpgamma, soil["c"], g["tan_phi"],
+                      0.5 * B, tan_beta, soil["K_lateral"]))
+    return dict(shear=M_tau, longitudinal=M_long, lateral_bulldozing=M_SB,
+                lateral_friction=M_SF, total=M_tau + M_long + M_SB + M_SF)  # Eqs. 25–26
+
+
+def steering(D, B, W, slip, yaw, soil, pressure="bekker", theta_r=0.0, xi=1.0):
+    """Steering resistance moment of a wheel that rolled at slip i, stopped and yawed by β = yaw (rad).
+
+    θf, θm, h come from the rolling solve (Eq. 8).  Returns a dict (N m):
+      shear              Mτ   = ξ ∫∫ τ_s l r dθ dy over y ∈ [−B/2, B/2], θ ∈ [θr, θf]  (Eq. 16)
+      longitudinal       M_long = (B²/8)[p(h) + p(h1)], h1 = r(1 − cos θr)         (Eq. 18)
+      lateral_bulldozing M_SB = 2 ∫_0^{r sin θf} x ∫_{−sqrt(r²−x²)}^{h−r} σ_lat dz dx  (Eq. 21)
+      lateral_friction   M_SF = B ∫_0^{r sin θf} ∫_{−sqrt(r²−x²)}^{h−r} τ_f dz dx       (Eq. 24)
+      total              M = Mτ + M_long + M_SB + M_SF                              (Eq. 26)
+    """
+    theta_f = entry_angle(D, B, W, slip, soil, pressure, theta_r)
+    return _steering_at(D, B, slip, yaw, soil, pressure, theta_f, float(theta_r), xi)
+
+
+# ---------------------------------------------------------------------------
+# Evaluation indices (Table 2, Eq. 27)
+# ---------------------------------------------------------------------------
+
+def indices(D, B, W, slip, yaw, soil, pressure="bekker", bulldozing=True, theta_r=0.0, xi=1.0,
+            A1=0.7, A2=0.3, psi_slip_power=2):
+    """Dimensionless evaluation indices (Table 2, Eq. 27).
+
+      psi   Ψ   = s(P_D/W) (1 − i)^psi_slip_power / (2T/(D W)),  s(x) = x|x|
+      eta_s η_s = D W / M
+      chi   χ   = A1 Ψ + A2 η_s
+    P_D, T from rolling() and M from steering() at the same (D, B, W, i).
+    """
+    theta_f = entry_angle(D, B, W, slip, soil, pressure, theta_r)
+    roll = _rolling_at(D, B, slip, soil, pressure, bulldozing, theta_f, float(theta_r))
+    steer = _steering_at(D, B, slip, yaw, soil, pressure, theta_f, float(theta_r), xi)
+    pull = roll["drawbar_pull"] / W
+    psi = pull * abs(pull) * (1.0 - slip) ** psi_slip_power / (2.0 * roll["torque"] / (D * W))
+    eta_s = D * W / steer["total"]
+    return dict(psi=psi, eta_s=eta_s, chi=A1 * psi + A2 * eta_s)
