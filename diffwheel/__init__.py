@@ -22,7 +22,7 @@ from ._contact import (  # noqa: E402
     max_stress_angle,
     rim_stresses,
 )
-from ._evaluate import DEFAULT_YAW_DEG, Performance, evaluate, performance_state  # noqa: E402
+from ._evaluate import DEFAULT_YAW_DEG, Performance, evaluate, evaluate_point, performance_state  # noqa: E402
 from ._indices import (  # noqa: E402
     comprehensive_index,
     normalised_index,
@@ -54,7 +54,6 @@ from ._steering import (  # noqa: E402
     lateral_friction_moment,
     longitudinal_bulldozing_moment,
     rim_shear_moment,
-    side_wall_depth,
     steering_moment_parts,
 )
 from ._stress import (  # noqa: E402

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
+import numpy as np
 
+from ._contact import NOT_CONVERGED, SINKS_PAST_AXLE, load_capacity
 from ._indices import comprehensive_index, steering_index, traction_index
-from ._params import Options, Soil, Wheel, ensure_in_range
+from ._params import Options, ParameterError, Soil, Wheel, check_value, ensure_in_range
 from ._rolling import RollingPerformance, check_operating_point, raise_on_status, rolling_state
 from ._steering import SteeringMoment, steering_moment_parts
 
@@ -82,3 +84,29 @@ def evaluate(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Optio
     yaw = ensure_in_range(yaw, "yaw_deg", scale=180.0 / 3.141592653589793)
     out = performance_state(wheel, soil, load, slip, yaw, options)
     return raise_on_status(out, out.status)
+
+
+_performance_jit = jax.jit(performance_state)
+_capacity_jit = jax.jit(load_capacity)
+
+
+def evaluate_point(wheel: Wheel, soil: Soil, load: float, slip: float, yaw: float,
+                   options: Options = Options()) -> Performance:
+    """`evaluate` at one concrete operating point, with errors a user can act on.
+
+    Compiled once per set of static options and shared by every caller. Raises
+    `ParameterError` naming the largest load the wheel can carry if it sinks past its axle.
+    """
+    check_value("load", load)
+    check_value("slip", slip)
+    check_value("yaw_deg", np.degrees(yaw))
+    out = _performance_jit(wheel, soil, load, slip, yaw, options)
+    status = int(out.status)
+    if status == SINKS_PAST_AXLE:
+        most = float(_capacity_jit(0.5 * np.pi, wheel, soil, slip, options))
+        raise ParameterError(
+            f"load must be below {most:.4g} N for this wheel and soil at slip {slip:g}: "
+            f"at {load:g} N the wheel sinks past its axle (theta_f > 90 deg)")
+    if status == NOT_CONVERGED:
+        raise ParameterError("theta_f: the load-balance solve did not converge for these inputs")
+    return out

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 
 from ._contact import Contact, rim_nodes
 from ._params import Options, Soil, Wheel
-from ._quadrature import clustered_rule, gauss_legendre
+from ._quadrature import gauss_legendre
 from ._stress import (
     passive_pressure,
     passive_pressure_coefficients,
@@ -79,16 +79,6 @@ def longitudinal_bulldozing_moment(state: Contact, wheel: Wheel, soil: Soil):
     return wheel.width**2 / 8.0 * both
 
 
-def side_wall_depth(x, state: Contact, wheel: Wheel):
-    """Depth H(x) of the submerged side-disc segment below the soil surface, m.
-
-    With z vertical from the wheel centre, the surface is at z = h − r and the rim at
-    z = −√(r² − x²), so H = √(r² − x²) − r cos θf for 0 <= x <= x_f = r sin θf.
-    """
-    r = wheel.radius
-    return jnp.sqrt(r**2 - x**2) - r * jnp.cos(state.theta_f)
-
-
 def lateral_bulldozing_moment(state: Contact, wheel: Wheel, soil: Soil):
     """Passive earth pressure on both side walls (Eqs. 19–21), N·m.
 
@@ -111,18 +101,20 @@ def lateral_friction_moment(state: Contact, wheel: Wheel, soil: Soil, yaw, optio
     M_SF = B ∫_0^{x_f} ∫_{−√(r²−x²)}^{h−r} τ_f dz dx, τ_f = (c + σ_lat tan φ)(1 − exp(−j_lat/K_lat)),
     j_lat = ρ tan β, ρ = √(x² + (B/2)²). The printed inner limits ±√(x² − (B/2)²) are a
     misprint. j_lat does not depend on z, so the z-integral is
-    (1 − exp(−j_lat/K_lat))·(c·H + tan φ·p(H)), H the segment depth; x uses the clustered
-    rule at x_f, where H vanishes (and steepens as θf nears 90°).
+    (1 − exp(−j_lat/K_lat))·(c·H + tan φ·p(H)), with H(x) = √(r² − x²) − r cos θf the depth
+    of the segment. With x = r sin α the integrand is analytic on α ∈ [0, θf]
+    (H = r(cos α − cos θf), dx = r cos α dα), so plain Gauss–Legendre converges fast.
     """
-    s, w = clustered_rule(options.nodes)
-    x_f = wheel.radius * jnp.sin(state.theta_f)
-    x = x_f * (1.0 - s)
-    depth = side_wall_depth(x, state, wheel)
+    r = wheel.radius
+    u, w = gauss_legendre(options.nodes)
+    alpha = state.theta_f * u
+    x = r * jnp.sin(alpha)
+    depth = 2.0 * r * jnp.sin(0.5 * (state.theta_f + alpha)) * jnp.sin(0.5 * (state.theta_f - alpha))
     rho = jnp.sqrt(x**2 + (0.5 * wheel.width) ** 2)
     # Mobilised fraction of the friction: τ at unit strength, no normal stress.
     mobilised = shear_stress(0.0, rho * jnp.tan(yaw), 1.0, 0.0, soil.K_lateral)
     strength = soil.c * depth + jnp.tan(soil.phi) * passive_pressure(depth, soil)
-    return wheel.width * x_f * jnp.sum(w * mobilised * strength)
+    return wheel.width * state.theta_f * jnp.sum(w * mobilised * strength * r * jnp.cos(alpha))
 
 
 def steering_moment_parts(state: Contact, wheel: Wheel, soil: Soil, yaw, options: Options = Options()) -> SteeringMoment:
