@@ -1,0 +1,1 @@
+"""Gradient-based wheel design on top of diffwheel (see the optimisation issue)."""
