@@ -3,17 +3,21 @@
 The jobs (reproduction, sweeps, optimisation grids) all evaluate the model at many
 points that differ in a few inputs. `evaluate_many` vmaps the model over those inputs in
 fixed-size chunks, so that memory stays bounded and one compiled function serves every
-chunk (the last one is padded).
+chunk (the last one is padded). Each chunk is split over every JAX device
+(`jax.sharding`), and a point's outputs do not depend on how many devices there are.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._evaluate import performance_state
 from ._params import Options, ParameterError, Soil, Wheel
@@ -26,7 +30,14 @@ OUTPUT_KEYS = ("theta_f", "theta_m", "sinkage", "drawbar_pull", "bulldozing_resi
                "steering_moment", "steering_moment_shear", "steering_moment_longitudinal",
                "steering_moment_lateral_bulldozing", "steering_moment_lateral_friction",
                "psi", "eta_s", "chi")
+# Units of OUTPUT_KEYS (UDUNITS spelling, "1" for dimensionless), shared by every writer.
+OUTPUT_UNITS = {"theta_f": "rad", "theta_m": "rad", "sinkage": "m", "drawbar_pull": "N",
+                "bulldozing_resistance": "N", "torque": "N m", "steering_moment": "N m",
+                "steering_moment_shear": "N m", "steering_moment_longitudinal": "N m",
+                "steering_moment_lateral_bulldozing": "N m", "steering_moment_lateral_friction": "N m",
+                "psi": "1", "eta_s": "1", "chi": "1"}
 DEFAULT_CHUNK = 32768
+AXIS = "points"
 
 
 def point_outputs(values: dict, soil: Soil, options: Options) -> dict:
@@ -51,9 +62,89 @@ def point_outputs(values: dict, soil: Soil, options: Options) -> dict:
     return flat
 
 
-@jax.jit
-def _evaluate_chunk(values: dict, soil: Soil, options: Options) -> dict:
-    return jax.vmap(lambda v: point_outputs(v, soil, options))(values)
+def sharded(point_function):
+    """`point_function(values, soil, options)` vmapped over a chunk split across all devices.
+
+    The chunk's leading axis is sharded over a one-axis `Mesh` of `jax.devices()` (every
+    process's devices under `jax.distributed`) with a `NamedSharding`, and each device
+    runs one single-device executable of the vmapped function on its own shard. (A
+    `shard_map` over the mesh is compiled by the SPMD partitioner into a different
+    program whose results differ from the one-device program's in the last bit; the
+    same executable everywhere gives the same bits whatever the device count.)
+
+    **Arguments:** `point_function`: flat dict of scalars, `Soil`, `Options` -> pytree.
+
+    **Returns:** `run(values, soil, options)`: `values` a dict of 1-D NumPy arrays whose
+    length is a multiple of `jax.device_count()`; the result is a pytree of NumPy arrays
+    over the whole chunk, the same on every process.
+    """
+    local = jax.jit(jax.vmap(point_function, in_axes=(0, None, None)))
+
+    def run(values: dict, soil: Soil, options: Options):
+        sharding = _sharding(tuple(jax.devices()))
+        # Every process holds the whole chunk and hands each of its devices that device's slice.
+        arrays = {k: jax.make_array_from_callback(v.shape, sharding, lambda index, v=v: v[index])
+                  for k, v in values.items()}
+        shards = zip(*(a.addressable_shards for a in arrays.values()))
+        pieces = [local({k: s.data for k, s in zip(arrays, row)}, soil, options) for row in shards]
+        length = len(next(iter(values.values())))
+        out = jax.tree.map(lambda *p: jax.make_array_from_single_device_arrays((length,), sharding, list(p)),
+                           *pieces)
+        return multihost_utils.process_allgather(out, tiled=True)
+
+    return run
+
+
+@functools.cache
+def _sharding(devices: tuple) -> NamedSharding:
+    return NamedSharding(Mesh(np.asarray(devices), (AXIS,)), PartitionSpec(AXIS))
+
+
+_evaluate_chunk = sharded(point_outputs)
+
+
+def chunk_size(total: int, chunk: int = DEFAULT_CHUNK) -> int:
+    """Points per compiled call for `total` points: `jax.device_count()` slices of one size.
+
+    The slice is a power of two up to `chunk` (few distinct shapes, so few compilations)
+    that depends on `total` and `chunk` only: every device then runs the same compiled
+    program on the same points whatever the device count, which keeps results
+    bit-identical (XLA's code for a vmapped loop may differ with its length).
+    """
+    return min(chunk, 1 << max(0, total - 1).bit_length()) * jax.device_count()
+
+
+def evaluate_range(inputs, start: int, stop: int, soil: Soil, options: Options, size: int):
+    """The model at points `start <= k < stop`, in pieces of at most `size` points.
+
+    **Arguments:**
+
+    - `inputs`: `inputs(a, b)` -> dict of VARIABLES names to 1-D arrays of the inputs of
+      points a..b-1 (SI units, yaw in rad).
+    - `start`, `stop`: the range of point numbers.
+    - `soil`, `options`: inputs shared by every point.
+    - `size`: points per compiled call (`chunk_size`).
+
+    **Yields:** `(a, b, outputs)` for consecutive pieces: every OUTPUT_KEYS entry (NaN
+    where the status is not ok) and `status` (0 ok, 1 sinks past axle, 2 not converged).
+    """
+    for a in range(start, stop, size):
+        b = min(a + size, stop)
+        # Pad the piece with its first point, so that every call has one shape.
+        piece = {k: np.concatenate([v, np.full(size - (b - a), v[0])]) for k, v in inputs(a, b).items()}
+        out = {k: np.asarray(v)[: b - a] for k, v in _evaluate_chunk(piece, soil, options).items()}
+        bad = out["status"] != 0
+        yield a, b, {k: np.where(bad, np.nan, v) if k in OUTPUT_KEYS else v for k, v in out.items()}
+
+
+def check_inputs(names) -> None:
+    """Raise `ParameterError` unless `names` are VARIABLES that include OPERATING_INPUTS."""
+    unknown = set(names) - set(VARIABLES)
+    if unknown:
+        raise ParameterError(f"unknown input {sorted(unknown)[0]!r}; known: {', '.join(VARIABLES)}")
+    missing = [k for k in OPERATING_INPUTS if k not in names]
+    if missing:
+        raise ParameterError(f"{missing[0]} must be given")
 
 
 def evaluate_many(values: dict, soil: Soil, options: Options = Options(), chunk: int = DEFAULT_CHUNK,
@@ -71,30 +162,18 @@ def evaluate_many(values: dict, soil: Soil, options: Options = Options(), chunk:
     **Returns:** dict of NumPy arrays of the broadcast shape: every OUTPUT_KEYS entry (NaN
     where the status is not ok) and `status` (0 ok, 1 sinks past axle, 2 not converged).
     """
-    unknown = set(values) - set(VARIABLES)
-    if unknown:
-        raise ParameterError(f"unknown input {sorted(unknown)[0]!r}; known: {', '.join(VARIABLES)}")
-    missing = [k for k in OPERATING_INPUTS if k not in values]
-    if missing:
-        raise ParameterError(f"{missing[0]} must be given")
+    check_inputs(values)
     arrays = np.broadcast_arrays(*[np.asarray(values[k], dtype=np.float64) for k in values])
     shape = arrays[0].shape
     flat = {k: a.ravel() for k, a in zip(values, arrays)}
     total = math.prod(shape)
-    # Powers of two up to `chunk`: few distinct shapes, so few compilations.
-    size = min(chunk, 1 << max(0, total - 1).bit_length())
     results = {k: np.empty(total) for k in OUTPUT_KEYS}
     results["status"] = np.empty(total, dtype=np.int32)
-    for start in range(0, total, size):
-        stop = min(start + size, total)
-        # Pad the last chunk with its first point, so that every call has one shape.
-        piece = {k: np.concatenate([a[start:stop], np.full(size - (stop - start), a[start])]) for k, a in flat.items()}
-        out = _evaluate_chunk(piece, soil, options)
+    pieces = evaluate_range(lambda a, b: {k: v[a:b] for k, v in flat.items()}, 0, total, soil, options,
+                            chunk_size(total, chunk))
+    for start, stop, out in pieces:
         for k in results:
-            results[k][start:stop] = np.asarray(out[k])[: stop - start]
+            results[k][start:stop] = out[k]
         if on_chunk is not None:
             on_chunk(stop, total)
-    bad = results["status"] != 0
-    for k in OUTPUT_KEYS:
-        results[k][bad] = np.nan
     return {k: v.reshape(shape) for k, v in results.items()}

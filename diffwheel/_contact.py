@@ -15,7 +15,13 @@ import numpy as np
 
 from ._params import Options, Soil, Wheel
 from ._quadrature import clustered_rule
-from ._stress import pressure_modulus, radial_stress, rolling_shear_displacement, shear_stress
+from ._stress import (
+    pressure_modulus,
+    radial_stress,
+    radial_stress_from_offset,
+    rolling_shear_displacement,
+    shear_stress,
+)
 
 # Status codes shared by every output that carries one.
 OK, SINKS_PAST_AXLE, NOT_CONVERGED = 0, 1, 2
@@ -41,12 +47,23 @@ def rim_nodes(theta_f, theta_m, theta_r, nodes: int):
     default) every rolling and steering output is within ~1e-10 relative of adaptive
     quadrature over n 0.8–1.3, K 0.003–0.03 m and slip 0.02–0.7; 12 give ~1e-7.
 
-    **Returns:** `(theta, weight)` of shape `(2·nodes,)`: Σ weight·f(theta) ≈ ∫ f dθ.
+    The rear node k maps (Eq. 4) to the equivalent front angle of front node k, so both
+    share the offset Δ_k = (θf − θm)·s_k from the entry angle, and the radial stress.
+
+    **Returns:** `(theta, weight, offset)`: `theta`, `weight` of shape `(2·nodes,)` with
+    Σ weight·f(theta) ≈ ∫ f dθ; `offset` of shape `(nodes,)`.
     """
     s, w = clustered_rule(nodes)
-    theta = jnp.concatenate([theta_f - (theta_f - theta_m) * s, theta_r + (theta_m - theta_r) * s])
+    offset = (theta_f - theta_m) * s
+    theta = jnp.concatenate([theta_f - offset, theta_r + (theta_m - theta_r) * s])
     weight = jnp.concatenate([(theta_f - theta_m) * w, (theta_m - theta_r) * w])
-    return theta, weight
+    return theta, weight, offset
+
+
+def rim_radial_stress(offset, theta_f, wheel: Wheel, soil: Soil, options: Options):
+    """Radial stress at the `rim_nodes` (front then rear region), Pa."""
+    half = radial_stress_from_offset(offset, theta_f, pressure_modulus(wheel, soil, options), soil.n)
+    return jnp.concatenate([half, half])
 
 
 def rim_stresses(theta, theta_f, wheel: Wheel, soil: Soil, slip, options: Options):
@@ -71,8 +88,9 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options):
     **Returns:** `(vertical, horizontal, torque)`.
     """
     theta_m = max_stress_angle(theta_f, slip, soil)
-    theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, options.nodes)
-    sigma, tau = rim_stresses(theta, theta_f, wheel, soil, slip, options)
+    theta, weight, offset = rim_nodes(theta_f, theta_m, options.theta_r, options.nodes)
+    sigma = rim_radial_stress(offset, theta_f, wheel, soil, options)
+    tau = shear_stress(sigma, rolling_shear_displacement(theta, theta_f, slip, wheel.radius), soil.c, soil.phi, soil.K)
     cos, sin = jnp.cos(theta), jnp.sin(theta)
     rb = wheel.radius * wheel.width
     vertical = rb * jnp.sum(weight * (sigma * cos + tau * sin))
@@ -91,10 +109,6 @@ def load_residual(theta_f, wheel: Wheel, soil: Soil, load, slip, options: Option
     return load_capacity(theta_f, wheel, soil, slip, options) - load
 
 
-def _log_residual(log_theta_f, wheel, soil, load, slip, options):
-    return jnp.log(load_capacity(jnp.exp(log_theta_f), wheel, soil, slip, options)) - jnp.log(load)
-
-
 def bekker_entry_angle(wheel: Wheel, soil: Soil, load, options: Options = Options()):
     """Entry angle from Bekker's closed-form rigid-wheel sinkage, rad.
 
@@ -109,13 +123,18 @@ def bekker_entry_angle(wheel: Wheel, soil: Soil, load, options: Options = Option
 
 
 @jax.custom_jvp
-def _solve_entry_angle(wheel, soil, load, slip, options):
-    """Safeguarded Newton on g(x) = ln W(e^x) − ln W, x = ln θf; returns (θf, g)."""
-    slope = jax.value_and_grad(_log_residual)
+def _solve_rolling(wheel, soil, load, slip, options):
+    """Safeguarded Newton on g(x) = ln W(e^x) − ln W, x = ln θf.
 
+    W(θf) is close to a power law, so g is nearly linear in x and Newton from Bekker's
+    sinkage needs 3–4 steps over the whole parameter range. Returns (θf, g, horizontal,
+    torque), the last two being the other rim integrals at the solution.
+    """
     def evaluate(x):
-        g, dg = slope(x, wheel, soil, load, slip, options)
-        return g, dg
+        theta_f = jnp.exp(x)
+        (vertical, horizontal, torque), (slope, _, _) = jax.jvp(
+            lambda tf: rim_integrals(tf, wheel, soil, slip, options), (theta_f,), (jnp.ones_like(theta_f),))
+        return jnp.log(vertical) - jnp.log(load), theta_f * slope / vertical, horizontal, torque
 
     def step(x, g, dg, lo, hi):
         newton = x - g / dg
@@ -129,35 +148,38 @@ def _solve_entry_angle(wheel, soil, load, slip, options):
         return jnp.where(g < 0, x, lo), jnp.where(g > 0, x, hi)
 
     def unfinished(state):
-        x, g, _, _, _, k = state
+        x, g, *_, k = state
         sinks = (x >= _LOG_AXLE) & (g < 0)
         return (jnp.abs(g) > _TOLERANCE) & ~sinks & (k < _MAX_ITERATIONS)
 
     def body(state):
-        x, g, dg, lo, hi, k = state
+        x, g, dg, lo, hi, _, _, k = state
         x = step(x, g, dg, lo, hi)
-        g, dg = evaluate(x)
+        g, dg, horizontal, torque = evaluate(x)
         lo, hi = bracket(x, g, lo, hi)
-        return x, g, dg, lo, hi, k + 1
+        return x, g, dg, lo, hi, horizontal, torque, k + 1
 
     x0 = jnp.clip(jnp.log(bekker_entry_angle(wheel, soil, load, options)), _LOG_MIN, _LOG_AXLE)
-    g0, dg0 = evaluate(x0)
+    g0, dg0, horizontal0, torque0 = evaluate(x0)
     lo, hi = bracket(x0, g0, jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE))
-    x, g, *_ = jax.lax.while_loop(unfinished, body, (x0, g0, dg0, lo, hi, 0))
-    return jnp.exp(x), g
+    x, g, _, _, _, horizontal, torque, _ = jax.lax.while_loop(
+        unfinished, body, (x0, g0, dg0, lo, hi, horizontal0, torque0, 0))
+    return jnp.exp(x), g, horizontal, torque
 
 
-@_solve_entry_angle.defjvp
-def _solve_entry_angle_jvp(primals, tangents):
-    theta_f, g = _solve_entry_angle(*primals)
+@_solve_rolling.defjvp
+def _solve_rolling_jvp(primals, tangents):
+    # Implicit-function theorem on W(θf, p) = load: W_θ dθf + W_p·dp = d load; the other
+    # integrals then change by ∂I/∂p·dp + ∂I/∂θf·dθf.
+    theta_f, g, horizontal, torque = _solve_rolling(*primals)
     wheel, soil, load, slip, options = primals
-
-    def residual(tf, *p):
-        return _log_residual(jnp.log(tf), *p)
-
-    _, d_params = jax.jvp(lambda *p: residual(theta_f, *p), primals, tangents)
-    d_theta = jax.grad(residual)(theta_f, *primals)
-    return (theta_f, g), (-d_params / d_theta, jnp.zeros_like(g))
+    d_wheel, d_soil, d_load, d_slip, d_options = tangents
+    _, (dv_p, dh_p, dt_p) = jax.jvp(lambda w, s, i, o: rim_integrals(theta_f, w, s, i, o),
+                                    (wheel, soil, slip, options), (d_wheel, d_soil, d_slip, d_options))
+    _, (v_t, h_t, t_t) = jax.jvp(lambda tf: rim_integrals(tf, wheel, soil, slip, options),
+                                 (theta_f,), (jnp.ones_like(theta_f),))
+    d_theta = (d_load - dv_p) / v_t
+    return (theta_f, g, horizontal, torque), (d_theta, jnp.zeros_like(g), dh_p + h_t * d_theta, dt_p + t_t * d_theta)
 
 
 class Contact(eqx.Module):
@@ -183,11 +205,34 @@ class Contact(eqx.Module):
     status: jax.Array
 
 
+def solve_rolling(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()):
+    """The contact state and the two other rim integrals at the solution.
+
+    **Returns:** `(Contact, horizontal, torque)`: see `contact` and `rim_integrals`.
+    """
+    theta_f, g, horizontal, torque = _solve_rolling(wheel, soil, load, slip, options)
+    theta_r = options.theta_r
+    converged = jnp.abs(g) <= _TOLERANCE * 10
+    sinks = (theta_f >= _AXLE * (1 - 1e-12)) & (g < 0)
+    status = jnp.where(converged, OK, jnp.where(sinks, SINKS_PAST_AXLE, NOT_CONVERGED))
+    r = wheel.radius
+    state = Contact(
+        theta_f=theta_f,
+        theta_m=max_stress_angle(theta_f, slip, soil),
+        theta_r=theta_r,
+        sinkage=r * (1.0 - jnp.cos(theta_f)),
+        rear_sinkage=r * (1.0 - jnp.cos(theta_r)),
+        residual=g,
+        status=status.astype(jnp.int32),
+    )
+    return state, horizontal, torque
+
+
 def contact(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()) -> Contact:
     """Solve the load balance (Eq. 8) for the entry angle; no error on failure.
 
-    The status field says whether the solve succeeded; `rolling` and `evaluate` raise on
-    a bad status, sweeps report it.
+    The status field says whether the solve succeeded; `rolling_performance` and
+    `evaluate` raise on a bad status, sweeps report it.
 
     **Arguments:**
 
@@ -197,18 +242,4 @@ def contact(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()) 
 
     **Returns:** a `Contact`.
     """
-    theta_f, g = _solve_entry_angle(wheel, soil, load, slip, options)
-    theta_r = options.theta_r
-    converged = jnp.abs(g) <= _TOLERANCE * 10
-    sinks = (theta_f >= _AXLE * (1 - 1e-12)) & (g < 0)
-    status = jnp.where(converged, OK, jnp.where(sinks, SINKS_PAST_AXLE, NOT_CONVERGED))
-    r = wheel.radius
-    return Contact(
-        theta_f=theta_f,
-        theta_m=max_stress_angle(theta_f, slip, soil),
-        theta_r=theta_r,
-        sinkage=r * (1.0 - jnp.cos(theta_f)),
-        rear_sinkage=r * (1.0 - jnp.cos(theta_r)),
-        residual=g,
-        status=status.astype(jnp.int32),
-    )
+    return solve_rolling(wheel, soil, load, slip, options)[0]

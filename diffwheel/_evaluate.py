@@ -49,6 +49,12 @@ class Performance(eqx.Module):
             "psi": self.psi, "eta_s": self.eta_s, "chi": self.chi,
         }
 
+    def as_floats(self) -> dict:
+        """`as_dict` with Python floats (for JSON), at a single point."""
+        def convert(tree):
+            return {k: convert(v) for k, v in tree.items()} if isinstance(tree, dict) else float(np.asarray(tree))
+        return convert(self.as_dict())
+
 
 def performance_state(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Options()) -> Performance:
     """`evaluate` without run-time checks: infeasible points carry a status instead."""

@@ -6,7 +6,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._contact import NOT_CONVERGED, SINKS_PAST_AXLE, Contact, contact, rim_integrals
+from ._contact import NOT_CONVERGED, SINKS_PAST_AXLE, Contact, solve_rolling
 from ._params import Options, Soil, Wheel, ensure_in_range
 from ._stress import passive_pressure
 
@@ -60,8 +60,7 @@ def rolling_state(wheel: Wheel, soil: Soil, load, slip, options: Options = Optio
 
     Use `rolling_performance` unless a bad status must not stop the computation (sweeps).
     """
-    state = contact(wheel, soil, load, slip, options)
-    _, horizontal, torque = rim_integrals(state.theta_f, wheel, soil, slip, options)
+    state, horizontal, torque = solve_rolling(wheel, soil, load, slip, options)
     resistance = bulldozing_resistance(state.sinkage, wheel, soil)
     pull = horizontal - resistance if options.bulldozing else horizontal
     return RollingPerformance(contact=state, drawbar_pull=pull, bulldozing_resistance=resistance, torque=torque)

@@ -11,16 +11,17 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._contact import Contact, rim_nodes
+from ._contact import Contact, rim_nodes, rim_radial_stress
 from ._params import Options, Soil, Wheel
-from ._quadrature import gauss_legendre
+from ._quadrature import clustered_rule, gauss_legendre
 from ._stress import (
     passive_pressure,
     passive_pressure_coefficients,
-    pressure_modulus,
-    radial_stress,
     shear_stress,
 )
+
+
+Y_NODES = 16
 
 
 class SteeringMoment(eqx.Module):
@@ -57,10 +58,9 @@ def rim_shear_moment(state: Contact, wheel: Wheel, soil: Soil, yaw, options: Opt
     integrand being even in y.
     """
     r = wheel.radius
-    theta, w_theta = rim_nodes(state.theta_f, state.theta_m, state.theta_r, options.nodes)
-    sigma = radial_stress(theta, state.theta_f, state.theta_m, state.theta_r,
-                          pressure_modulus(wheel, soil, options), soil.n)
-    u, w_y = gauss_legendre(options.nodes)
+    theta, w_theta, offset = rim_nodes(state.theta_f, state.theta_m, state.theta_r, options.nodes)
+    sigma = rim_radial_stress(offset, state.theta_f, wheel, soil, options)
+    u, w_y = clustered_rule(Y_NODES)
     y = 0.5 * wheel.width * u
     lever = jnp.sqrt(y**2 + (r * jnp.sin(theta))[:, None] ** 2)
     tau = shear_stress(sigma[:, None] / options.xi, lever * jnp.tan(yaw), soil.c, soil.phi, soil.K)

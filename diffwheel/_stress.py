@@ -29,15 +29,25 @@ def pressure_modulus(wheel: Wheel, soil: Soil, options: Options):
     return (soil.kc / B + soil.kphi) * r**soil.n
 
 
+def radial_stress_from_offset(offset, theta_f, k_eq, n):
+    """σ = k_eq (cos(θf − Δ) − cos θf)^n at offset Δ = θf − θe >= 0 from the entry angle, Pa.
+
+    The difference of cosines is written 2 sin(θf − Δ/2) sin(Δ/2), which keeps full
+    relative precision where the stress vanishes. This is the stress law of Eqs. 3–4;
+    `radial_stress` maps a rim angle to its offset.
+    """
+    base = 2.0 * jnp.sin(theta_f - 0.5 * offset) * jnp.sin(0.5 * offset)
+    positive = base > 0
+    # The double `where` keeps the gradient of 0**n finite at the contact edges.
+    return jnp.where(positive, k_eq * jnp.where(positive, base, 1.0) ** n, 0.0)
+
+
 def radial_stress(theta, theta_f, theta_m, theta_r, k_eq, n):
     """Normal stress on the rim at angle θ (Eqs. 3–4), Pa.
 
     Front region θm <= θ <= θf: σ = k_eq (cos θ − cos θf)^n.
     Rear region θr <= θ < θm: θ is mapped to the equivalent front angle
     θe = θf − (θ − θr)/(θm − θr)·(θf − θm) and σ = k_eq (cos θe − cos θf)^n.
-
-    The difference of cosines is written 2 sin(θf − Δ/2) sin(Δ/2), Δ = θf − θe, which keeps
-    full relative precision where the stress vanishes.
 
     **Arguments:**
 
@@ -46,15 +56,12 @@ def radial_stress(theta, theta_f, theta_m, theta_r, k_eq, n):
     - `k_eq`: modulus from `pressure_modulus`, Pa.
     - `n`: sinkage exponent.
 
-    **Returns:** σ(θ) >= 0, Pa.
+    **Returns:** σ(θ) >= 0, Pa (zero outside the contact).
     """
     rear = (theta - theta_r) / (theta_m - theta_r) * (theta_f - theta_m)
-    delta = jnp.where(theta >= theta_m, theta_f - theta, rear)
-    delta = jnp.clip(delta, 0.0, None)
-    base = 2.0 * jnp.sin(theta_f - 0.5 * delta) * jnp.sin(0.5 * delta)
-    positive = base > 0
-    # The double `where` keeps the gradient of 0**n finite at the contact edges.
-    return jnp.where(positive, k_eq * jnp.where(positive, base, 1.0) ** n, 0.0)
+    offset = jnp.where(theta >= theta_m, theta_f - theta, rear)
+    inside = (theta >= theta_r) & (theta <= theta_f)
+    return jnp.where(inside, radial_stress_from_offset(jnp.clip(offset, 0.0, None), theta_f, k_eq, n), 0.0)
 
 
 def rolling_shear_displacement(theta, theta_f, slip, radius):

@@ -82,12 +82,6 @@ def operating_point(args):
     return Wheel(args.diameter, args.width), args.load, args.slip, math.radians(args.yaw)
 
 
-def _plain(tree):
-    if isinstance(tree, dict):
-        return {k: _plain(v) for k, v in tree.items()}
-    return float(np.asarray(tree))
-
-
 _UNITS = {"theta_f": "rad", "theta_m": "rad", "sinkage": "m", "drawbar_pull": "N",
           "bulldozing_resistance": "N", "torque": "N m", "steering_moment": "N m",
           "psi": "-", "eta_s": "-", "chi": "-"}
@@ -109,7 +103,7 @@ def _table(values: dict) -> str:
 def cmd_evaluate(args) -> int:
     soil, options = model_inputs(args)
     wheel, load, slip, yaw = operating_point(args)
-    values = _plain(evaluate_point(wheel, soil, load, slip, yaw, options).as_dict())
+    values = evaluate_point(wheel, soil, load, slip, yaw, options).as_floats()
     if args.json:
         print(json.dumps(values, indent=2))
     else:

@@ -1,0 +1,237 @@
+"""Multi-start augmented-Lagrangian L-BFGS for wheel design problems.
+
+Why this solver:
+
+- The box on (D, B, i) is removed by x = lo + (hi − lo)(1 + sin z)/2. Unlike a logistic
+  map it reaches the bounds exactly at finite z (optima of wheel problems often sit on a
+  bound: the largest diameter allowed), and it keeps every trial point inside the box,
+  where the model is valid.
+- The inequality constraints g(x) <= 0 (scaled by their limits) enter through the
+  Powell–Hestenes–Rockafellar augmented Lagrangian
+
+      L_μ(z, λ) = −f(x)/|f₀| + (1/2μ) Σ_k [max(0, λ_k + μ g_k)² − λ_k²],
+
+  minimised in z by L-BFGS (optax) at fixed (λ, μ); then λ ← max(0, λ + μ g), and μ
+  grows tenfold while the violation does not shrink by 4×. Unlike a pure penalty the
+  constraints are met to ~1e-8 with bounded μ, and λ are the KKT multipliers.
+- Starts run together under vmap; the best feasible one is returned.
+
+A design has converged when every constraint holds to 1e-7 (relative) and the projected
+KKT residual (stationarity in x scaled by the box, complementarity) is below 1e-6.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ._problem import DESIGN_VARIABLES, DesignProblem
+
+FEASIBILITY_TOLERANCE = 1e-7
+KKT_TOLERANCE = 1e-6
+_BOUND_TOLERANCE = 1e-7
+
+
+def to_design(z, lower, upper):
+    """x = lo + (hi − lo)(1 + sin z)/2: unconstrained z onto the box [lo, hi]."""
+    return lower + (upper - lower) * 0.5 * (1.0 + jnp.sin(z))
+
+
+def evaluate_design(problem: DesignProblem, x):
+    """(objective, constraints g, Performance) at design x = (D, B, slip)."""
+    perf = problem.performance(x)
+    return problem.objective_value(perf), problem.constraints(x, perf), perf
+
+
+@jax.jit
+def evaluate_designs(problem: DesignProblem, x):
+    """Objective and constraints at many designs (rows of x), for grids and checks."""
+    f, g, _ = jax.vmap(lambda row: evaluate_design(problem, row))(x)
+    return f, g
+
+
+def _merit(z, multipliers, penalty, problem, scale):
+    x = to_design(z, problem.lower, problem.upper)
+    f, g, _ = evaluate_design(problem, x)
+    shifted = jnp.maximum(0.0, multipliers + penalty * g)
+    return -f / scale + jnp.sum(shifted**2 - multipliers**2) / (2.0 * penalty)
+
+
+@jax.jit
+def _inner_solve(z, multipliers, penalty, problem, scale, steps):
+    """L-BFGS on the augmented Lagrangian for every start; `steps` iterations each."""
+    def one(z, lam, mu):
+        fun = lambda z: _merit(z, lam, mu, problem, scale)  # noqa: E731
+        solver = optax.lbfgs()
+        value_and_grad = optax.value_and_grad_from_state(fun)
+
+        def body(_, carry):
+            z, state = carry
+            value, grad = value_and_grad(z, state=state)
+            updates, state = solver.update(grad, state, z, value=value, grad=grad, value_fn=fun)
+            return optax.apply_updates(z, updates), state
+
+        z, _ = jax.lax.fori_loop(0, steps, body, (z, solver.init(z)))
+        return z
+    return jax.vmap(one)(z, multipliers, penalty)
+
+
+@jax.jit
+def _update(z, multipliers, penalty, problem, scale):
+    """Multiplier update λ ← max(0, λ + μg), and each start's design, objective,
+    constraints and projected KKT residual at the updated multipliers."""
+    lower, upper = problem.lower, problem.upper
+
+    def one(z, lam, mu):
+        x = to_design(z, lower, upper)
+        f, g, _ = evaluate_design(problem, x)
+        lam = jnp.maximum(0.0, lam + mu * g)
+
+        def lagrangian(x):
+            f, g, _ = evaluate_design(problem, x)
+            return -f / scale + jnp.dot(lam, g)
+
+        grad = jax.grad(lagrangian)(x) * (upper - lower)
+        at_lower = x <= lower + _BOUND_TOLERANCE * (upper - lower)
+        at_upper = x >= upper - _BOUND_TOLERANCE * (upper - lower)
+        # At a bound the gradient may point out of the box; its size is the bound's multiplier.
+        stationarity = jnp.where(at_lower, jnp.minimum(grad, 0.0), jnp.where(at_upper, jnp.maximum(grad, 0.0), grad))
+        kkt = jnp.maximum(jnp.max(jnp.abs(stationarity)), jnp.max(jnp.abs(lam * g)))
+        bound_multipliers = jnp.where(at_lower, jnp.maximum(grad, 0.0), 0.0) + jnp.where(at_upper, jnp.maximum(-grad, 0.0), 0.0)
+        return lam, x, f, g, kkt, at_lower, at_upper, bound_multipliers
+    return jax.vmap(one)(z, multipliers, penalty)
+
+
+@dataclasses.dataclass
+class DesignResult:
+    """The outcome of `optimise`.
+
+    **Fields:**
+
+    - `design`: {"diameter": m, "width": m, "slip": –} of the best feasible start.
+    - `objective`: its objective value.
+    - `outputs`: every model output there (the keys of `diffwheel evaluate --json`).
+    - `constraints`: scaled constraint values g (<= 0 is feasible; 1e-6 = 1e-6 relative).
+    - `active_constraints`: constraints and bounds holding with equality at the optimum.
+    - `multipliers`: KKT multipliers of the active constraints and bounds (per unit of the
+      objective scaled by its value at the box centre, and per unit box width for bounds).
+    - `iterations`: L-BFGS iterations of the returned start.
+    - `kkt_residual`: projected KKT residual (see the module docstring).
+    - `converged`: feasibility and KKT residual within tolerance.
+    - `path`: (outer iterations + 1, 3) designs of the returned start, for plots.
+    - `starts`, `feasible_starts`: how many starts ran and ended feasible.
+    """
+
+    design: dict
+    objective: float
+    outputs: dict
+    constraints: dict
+    active_constraints: list
+    multipliers: dict
+    iterations: int
+    kkt_residual: float
+    converged: bool
+    path: np.ndarray
+    starts: int
+    feasible_starts: int
+
+    def as_json(self) -> dict:
+        """The fields of `diffwheel optimise --json`."""
+        o = self.outputs
+        return {**self.design, "chi": o["chi"], "psi": o["psi"], "eta_s": o["eta_s"], "torque": o["torque"],
+                "drawbar_pull": o["drawbar_pull"], "sinkage": o["sinkage"], "steering_moment": o["steering_moment"],
+                "objective": self.objective, "active_constraints": self.active_constraints,
+                "multipliers": self.multipliers, "constraints": self.constraints, "converged": self.converged,
+                "iterations": self.iterations, "kkt_residual": self.kkt_residual, "starts": self.starts,
+                "feasible_starts": self.feasible_starts}
+
+
+def initial_points(starts: int, seed: int = 0) -> np.ndarray:
+    """z of the starts: the box centre, then uniform random points over the box."""
+    rng = np.random.default_rng(seed)
+    z = np.arcsin(rng.uniform(-1.0, 1.0, size=(starts, 3)))
+    z[0] = 0.0
+    return z
+
+
+def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer: int = 30,
+             inner_steps: int = 30, progress=None) -> DesignResult:
+    """Maximise `problem`'s objective over (D, B, slip) from several starts at once.
+
+    **Arguments:**
+
+    - `problem`: a `DesignProblem`.
+    - `starts`: number of starts run together under vmap (the first is the box centre).
+    - `seed`: seed of the random starts.
+    - `max_outer`: most augmented-Lagrangian updates.
+    - `inner_steps`: L-BFGS iterations between updates.
+    - `progress`: a text stream for one line per update, or None.
+
+    **Returns:** a `DesignResult`.
+    """
+    z = jnp.asarray(initial_points(starts, seed))
+    centre = 0.5 * (problem.lower + problem.upper)
+    f0, _ = evaluate_designs(problem, centre[None])
+    scale = jnp.maximum(jnp.abs(f0[0]), 1e-12)
+    m = len(problem.constraint_names())
+    lam = jnp.zeros((starts, m))
+    mu = jnp.full((starts,), 10.0)
+    last_violation = np.full(starts, np.inf)
+    path = [np.asarray(to_design(z, problem.lower, problem.upper))]
+    steps = jnp.asarray(inner_steps)
+    iterations = np.zeros(starts, dtype=int)
+    done = np.zeros(starts, dtype=bool)
+    for outer in range(max_outer):
+        z = _inner_solve(z, lam, mu, problem, scale, steps)
+        iterations += np.where(done, 0, inner_steps)
+        lam, *diagnosis = _update(z, lam, mu, problem, scale)
+        x, f, g, kkt, at_lower, at_upper, bound_mult = (np.asarray(a) for a in diagnosis)
+        violation = np.max(np.maximum(g, 0.0), axis=1)
+        mu = jnp.where(violation > 0.25 * last_violation, jnp.minimum(mu * 10.0, 1e8), mu)
+        last_violation = violation
+        path.append(x)
+        done = (violation <= FEASIBILITY_TOLERANCE) & (kkt <= KKT_TOLERANCE)
+        if progress is not None:
+            best = np.where(violation <= FEASIBILITY_TOLERANCE, f, -np.inf).max()
+            print(f"optimise: update {outer + 1:2d}: best feasible objective {best:.8g}, "
+                  f"{done.sum()}/{starts} starts converged", file=progress, flush=True)
+        if done.all():
+            break
+    feasible = violation <= FEASIBILITY_TOLERANCE
+    score = np.where(feasible, f, -np.inf)
+    best = int(np.argmax(score)) if feasible.any() else int(np.argmin(violation))
+    return _result(problem, best, x, f, g, kkt, at_lower, at_upper, bound_mult, np.asarray(lam), done,
+                   iterations, np.stack(path)[:, best], starts, int(feasible.sum()))
+
+
+def _result(problem, k, x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done, iterations, path, starts, n_feasible):
+    names = problem.constraint_names()
+    perf = problem.performance(jnp.asarray(x[k]))
+    active, multipliers = [], {}
+    for name, gk, lk in zip(names, g[k], lam[k]):
+        if gk > -1e-6 or lk > 0:
+            active.append(name)
+            multipliers[name] = float(lk)
+    for j, var in enumerate(DESIGN_VARIABLES):
+        for flag, side in ((at_lower, "min"), (at_upper, "max")):
+            if flag[k, j]:
+                active.append(f"{var}_{side}")
+                multipliers[f"{var}_{side}"] = float(bound_mult[k, j])
+    return DesignResult(
+        design={v: float(x[k, j]) for j, v in enumerate(DESIGN_VARIABLES)},
+        objective=float(f[k]),
+        outputs=perf.as_floats(),
+        constraints={name: float(v) for name, v in zip(names, g[k])},
+        active_constraints=active,
+        multipliers=multipliers,
+        iterations=int(iterations[k]),
+        kkt_residual=float(kkt[k]),
+        converged=bool(done[k]),
+        path=path,
+        starts=starts,
+        feasible_starts=n_feasible,
+    )
