@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Callable
 
@@ -38,11 +39,17 @@ def _limit(name, value, positive=True):
     return jnp.asarray(value)
 
 
+CONSTRAINTS = ("entry_angle", "max_torque", "min_drawbar_pull", "max_sinkage", "min_ratio", "max_ratio")
+# Stand-ins for absent limits: every problem has the same pytree structure, so one
+# compiled solver serves them all; an absent constraint sits at g <= -1, never active.
+_NO_LIMIT = 1e30
+
+
 class DesignProblem(eqx.Module):
     """Maximise an objective of the model over diameter, width and slip.
 
-    Every constraint is written g(x) <= 0 and scaled by its limit, so that g = 1e-6 means
-    a violation of 1e-6 relative.
+    Every constraint is written g(x) <= 0 and scaled by its limit (the drawbar pull by
+    the load), so that g = 1e-6 means a violation of 1e-6 relative.
 
     **Arguments:**
 
@@ -50,7 +57,7 @@ class DesignProblem(eqx.Module):
     - `diameter_range`, `width_range`: (lo, hi) boxes, m.
     - `slip_range`: (lo, hi) box of the slip ratio, within [0, 1).
     - `max_torque`: driving torque T <= max_torque, N·m (None: no limit).
-    - `min_drawbar_pull`: P_D >= min_drawbar_pull, N (None: no limit); scaled by W.
+    - `min_drawbar_pull`: P_D >= min_drawbar_pull, N (None: no limit).
     - `max_sinkage`: h <= max_sinkage, m (None: no limit).
     - `ratio_range`: (lo, hi) bounds on ζ = B/D (None: no bounds).
     - `objective`: "chi" (default), "psi", "eta_s", or a function `Performance -> scalar`
@@ -58,18 +65,19 @@ class DesignProblem(eqx.Module):
     - `soil`, `options`: the model inputs (default: the paper's soil, MODEL.md's readings).
     - `yaw`: steering yaw angle β, rad (default 25°).
 
-    The wheel is also kept from sinking near its axle (θf <= 80°), where the model no
-    longer applies.
+    The wheel is also kept from sinking near its axle (θf <= 80°, the `entry_angle`
+    constraint), where the model no longer applies.
     """
 
     load: jax.Array
     diameter_range: jax.Array
     width_range: jax.Array
     slip_range: jax.Array
-    max_torque: jax.Array | None
-    min_drawbar_pull: jax.Array | None
-    max_sinkage: jax.Array | None
-    ratio_range: jax.Array | None
+    max_torque: jax.Array
+    min_drawbar_pull: jax.Array
+    max_sinkage: jax.Array
+    ratio_range: jax.Array
+    given: jax.Array
     soil: Soil
     options: Options
     yaw: jax.Array
@@ -82,10 +90,14 @@ class DesignProblem(eqx.Module):
         self.diameter_range = _pair("diameter_range", diameter_range, 0.0)
         self.width_range = _pair("width_range", width_range, 0.0)
         self.slip_range = _pair("slip_range", slip_range, 0.0, 0.999)
-        self.max_torque = _limit("max_torque", max_torque)
-        self.min_drawbar_pull = _limit("min_drawbar_pull", min_drawbar_pull, positive=False)
-        self.max_sinkage = _limit("max_sinkage", max_sinkage)
-        self.ratio_range = None if ratio_range is None else _pair("ratio_range", ratio_range, 0.0)
+        given = (True, max_torque is not None, min_drawbar_pull is not None, max_sinkage is not None,
+                 ratio_range is not None, ratio_range is not None)
+        self.given = jnp.array(given)
+        self.max_torque = _limit("max_torque", _NO_LIMIT if max_torque is None else max_torque)
+        self.min_drawbar_pull = _limit("min_drawbar_pull", -_NO_LIMIT if min_drawbar_pull is None else min_drawbar_pull,
+                                       positive=False)
+        self.max_sinkage = _limit("max_sinkage", _NO_LIMIT if max_sinkage is None else max_sinkage)
+        self.ratio_range = _pair("ratio_range", (1 / _NO_LIMIT, _NO_LIMIT) if ratio_range is None else ratio_range, 0.0)
         if not (callable(objective) or objective in OBJECTIVES):
             raise ParameterError(f"objective must be one of {', '.join(OBJECTIVES)} or a function, got {objective!r}")
         self.objective = objective
@@ -93,6 +105,15 @@ class DesignProblem(eqx.Module):
         self.options = Options() if options is None else options
         check_value("yaw_deg", math.degrees(float(yaw)))
         self.yaw = jnp.asarray(float(yaw))
+
+    def replace(self, **changes) -> "DesignProblem":
+        """A copy with some fields replaced (e.g. `options`, `soil`, `objective`)."""
+        new = copy.copy(self)
+        for name, value in changes.items():
+            if name not in self.__dataclass_fields__:
+                raise ParameterError(f"DesignProblem has no field {name!r}")
+            object.__setattr__(new, name, value)
+        return new
 
     @property
     def lower(self):
@@ -103,17 +124,8 @@ class DesignProblem(eqx.Module):
         return jnp.stack([self.diameter_range[1], self.width_range[1], self.slip_range[1]])
 
     def constraint_names(self) -> tuple[str, ...]:
-        """Names of the constraints, in the order of `constraints`."""
-        names = ["entry_angle"]
-        if self.max_torque is not None:
-            names.append("max_torque")
-        if self.min_drawbar_pull is not None:
-            names.append("min_drawbar_pull")
-        if self.max_sinkage is not None:
-            names.append("max_sinkage")
-        if self.ratio_range is not None:
-            names += ["min_ratio", "max_ratio"]
-        return tuple(names)
+        """Names of the constraints the problem states (a subset of CONSTRAINTS)."""
+        return tuple(name for name, on in zip(CONSTRAINTS, self.given.tolist()) if on)
 
     def performance(self, x) -> Performance:
         """The model at design x = (D, B, slip), without run-time checks."""
@@ -126,15 +138,39 @@ class DesignProblem(eqx.Module):
         return getattr(perf, self.objective)
 
     def constraints(self, x, perf: Performance):
-        """Scaled constraint values g(x), feasible where every entry is <= 0."""
-        g = [perf.rolling.theta_f / MAX_ENTRY_ANGLE - 1.0]
-        if self.max_torque is not None:
-            g.append(perf.rolling.torque / self.max_torque - 1.0)
-        if self.min_drawbar_pull is not None:
-            g.append((self.min_drawbar_pull - perf.rolling.drawbar_pull) / self.load)
-        if self.max_sinkage is not None:
-            g.append(perf.rolling.sinkage / self.max_sinkage - 1.0)
-        if self.ratio_range is not None:
-            ratio = x[1] / x[0]
-            g += [1.0 - ratio / self.ratio_range[0], ratio / self.ratio_range[1] - 1.0]
-        return jnp.stack(g)
+        """Scaled values g(x) of every entry of CONSTRAINTS; feasible where all are <= 0."""
+        ratio = x[1] / x[0]
+        return jnp.stack([
+            perf.rolling.theta_f / MAX_ENTRY_ANGLE - 1.0,
+            perf.rolling.torque / self.max_torque - 1.0,
+            (self.min_drawbar_pull - perf.rolling.drawbar_pull) / self.load,
+            perf.rolling.sinkage / self.max_sinkage - 1.0,
+            1.0 - ratio / self.ratio_range[0],
+            ratio / self.ratio_range[1] - 1.0,
+        ])
+
+
+PROBLEM_FIELDS = ("load", "diameter_range", "width_range", "slip_range", "max_torque", "min_drawbar_pull",
+                  "max_sinkage", "ratio_range", "objective", "yaw_deg")
+
+
+def problem_from_spec(spec: dict, soil: Soil, options: Options, source: str = "problem") -> DesignProblem:
+    """A `DesignProblem` from a flat mapping of PROBLEM_FIELDS (CLI flags or a TOML file).
+
+    Ranges are [lo, hi] pairs, yaw_deg is in degrees; a bad field is named in the error,
+    prefixed by `source`.
+    """
+    unknown = set(spec) - set(PROBLEM_FIELDS)
+    if unknown:
+        raise ParameterError(f"{source}: unknown field {sorted(unknown)[0]!r}; known: {', '.join(PROBLEM_FIELDS)}")
+    for name in ("load", "diameter_range", "width_range", "slip_range"):
+        if spec.get(name) is None:
+            raise ParameterError(f"{source}: {name} is required")
+    kwargs = {k: v for k, v in spec.items() if k != "yaw_deg" and v is not None}
+    try:
+        return DesignProblem(soil=soil, options=options, yaw=math.radians(float(spec.get("yaw_deg") or dw.DEFAULT_YAW_DEG)),
+                             **kwargs)
+    except ParameterError as err:
+        raise ParameterError(f"{source}: {err}") from None
+    except (TypeError, ValueError) as err:
+        raise ParameterError(f"{source}: {err}") from None

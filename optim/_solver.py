@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ._problem import DESIGN_VARIABLES, DesignProblem
+from ._problem import CONSTRAINTS, DESIGN_VARIABLES, DesignProblem
 
 FEASIBILITY_TOLERANCE = 1e-7
 KKT_TOLERANCE = 1e-6
@@ -52,6 +52,11 @@ def evaluate_designs(problem: DesignProblem, x):
     """Objective and constraints at many designs (rows of x), for grids and checks."""
     f, g, _ = jax.vmap(lambda row: evaluate_design(problem, row))(x)
     return f, g
+
+
+@jax.jit
+def _performance_at(problem: DesignProblem, x):
+    return problem.performance(x)
 
 
 def _merit(z, multipliers, penalty, problem, scale):
@@ -177,7 +182,7 @@ def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer:
     centre = 0.5 * (problem.lower + problem.upper)
     f0, _ = evaluate_designs(problem, centre[None])
     scale = jnp.maximum(jnp.abs(f0[0]), 1e-12)
-    m = len(problem.constraint_names())
+    m = len(CONSTRAINTS)
     lam = jnp.zeros((starts, m))
     mu = jnp.full((starts,), 10.0)
     last_violation = np.full(starts, np.inf)
@@ -196,8 +201,9 @@ def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer:
         path.append(x)
         done = (violation <= FEASIBILITY_TOLERANCE) & (kkt <= KKT_TOLERANCE)
         if progress is not None:
-            best = np.where(violation <= FEASIBILITY_TOLERANCE, f, -np.inf).max()
-            print(f"optimise: update {outer + 1:2d}: best feasible objective {best:.8g}, "
+            ok = violation <= FEASIBILITY_TOLERANCE
+            best = f"{f[ok].max():.8g}" if ok.any() else "none feasible yet"
+            print(f"optimise: update {outer + 1:2d}: best feasible objective {best}, "
                   f"{done.sum()}/{starts} starts converged", file=progress, flush=True)
         if done.all():
             break
@@ -210,9 +216,10 @@ def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer:
 
 def _result(problem, k, x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done, iterations, path, starts, n_feasible):
     names = problem.constraint_names()
-    perf = problem.performance(jnp.asarray(x[k]))
+    perf = _performance_at(problem, jnp.asarray(x[k]))
     active, multipliers = [], {}
-    for name, gk, lk in zip(names, g[k], lam[k]):
+    stated = [(name, gk, lk) for name, gk, lk in zip(CONSTRAINTS, g[k], lam[k]) if name in names]
+    for name, gk, lk in stated:
         if gk > -1e-6 or lk > 0:
             active.append(name)
             multipliers[name] = float(lk)
@@ -225,7 +232,7 @@ def _result(problem, k, x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done,
         design={v: float(x[k, j]) for j, v in enumerate(DESIGN_VARIABLES)},
         objective=float(f[k]),
         outputs=perf.as_floats(),
-        constraints={name: float(v) for name, v in zip(names, g[k])},
+        constraints={name: float(gk) for name, gk, _ in stated},
         active_constraints=active,
         multipliers=multipliers,
         iterations=int(iterations[k]),

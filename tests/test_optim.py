@@ -1,0 +1,106 @@
+"""Design optimisation: optima beat a dense grid, constraints hold, outputs match the reference."""
+
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import optim
+from conftest import INPUTS, OUTPUTS, TABLE1, reference_outputs
+from diffwheel.cli import main
+
+BOX = dict(load=32.7, diameter_range=(0.2, 0.4), slip_range=(0.05, 0.6))
+PROBLEMS = {
+    "torque": (optim.DesignProblem(width_range=(0.1, 0.2), max_torque=1.5, **BOX), "max_torque"),
+    "drawbar_pull": (optim.DesignProblem(width_range=(0.1, 0.2), min_drawbar_pull=0.5, **BOX), "min_drawbar_pull"),
+    "ratio": (optim.DesignProblem(width_range=(0.05, 0.25), ratio_range=(0.45, 0.8), **BOX), "min_ratio"),
+}
+GRID = 31
+
+
+@pytest.fixture(scope="module", params=list(PROBLEMS))
+def solved(request):
+    problem, binding = PROBLEMS[request.param]
+    return problem, binding, optim.optimise(problem)
+
+
+def _grid_best(problem):
+    lo, hi = np.asarray(problem.lower), np.asarray(problem.upper)
+    axes = [np.linspace(lo[j], hi[j], GRID) for j in range(3)]
+    X = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+    f, g = (np.asarray(a) for a in optim.evaluate_designs(problem, jnp.asarray(X)))
+    feasible = np.all(g <= 0.0, axis=1)
+    assert feasible.any()
+    k = int(np.argmax(np.where(feasible, f, -np.inf)))
+    return f[k], X[k]
+
+
+def test_optimum_beats_dense_grid(solved):
+    problem, _, result = solved
+    best, _ = _grid_best(problem)
+    assert result.converged
+    assert result.objective >= best
+
+
+def test_constraints_hold_and_the_binding_one_is_active(solved):
+    problem, binding, result = solved
+    assert all(g <= 1e-6 for g in result.constraints.values()), result.constraints
+    assert binding in result.active_constraints
+    assert result.multipliers[binding] > 0
+    lo, hi = np.asarray(problem.lower), np.asarray(problem.upper)
+    x = np.array([result.design[k] for k in optim.DESIGN_VARIABLES])
+    assert np.all(x >= lo) and np.all(x <= hi)
+    assert result.kkt_residual < 1e-6
+
+
+def test_optimum_outputs_and_constraint_agree_with_reference(solved):
+    problem, binding, result = solved
+    p = dict(TABLE1, diameter=result.design["diameter"], width=result.design["width"], load=32.7,
+             slip=result.design["slip"])
+    want = dict(zip(OUTPUTS, reference_outputs(np.array([p[k] for k in INPUTS]))))
+    for key in ("torque", "drawbar_pull", "chi", "steering_moment"):
+        assert result.outputs[key] == pytest.approx(want[key], rel=1e-8, abs=1e-10)
+    if binding == "max_torque":
+        assert want["torque"] <= 1.5 * (1 + 1e-6)
+    if binding == "min_drawbar_pull":
+        assert want["drawbar_pull"] >= 0.5 - 1e-6 * 32.7
+
+
+def test_pareto_trade_off_is_monotone():
+    problem = PROBLEMS["torque"][0]
+    front = optim.pareto_front(problem, [0.0, 0.99, 1.0])
+    psi = [p["psi"] for p in front]
+    eta = [p["eta_s"] for p in front]
+    assert psi[0] <= psi[1] <= psi[2] and eta[0] >= eta[1] >= eta[2]
+    assert psi[2] > psi[0] and eta[0] > eta[2]
+
+
+def test_cli_optimise_json_and_problem_file(capsys, tmp_path):
+    spec = tmp_path / "p.toml"
+    spec.write_text("load = 32.7\ndiameter_range = [0.2, 0.4]\nwidth_range = [0.1, 0.2]\n"
+                    "slip_range = [0.05, 0.6]\nmax_torque = 1.5\n")
+    plot = tmp_path / "path.png"
+    assert main(["optimise", "--problem", str(spec), "--json", "--plot", str(plot)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("diameter", "width", "slip", "chi", "psi", "eta_s", "torque", "drawbar_pull", "sinkage",
+                "steering_moment", "active_constraints", "converged", "iterations"):
+        assert key in out
+    assert out["torque"] == pytest.approx(1.5, rel=1e-6) and "max_torque" in out["active_constraints"]
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("text,needle", [("load = 32.7\ndiameter_range = [0.4, 0.2]\nwidth_range = [0.1, 0.2]\n"
+                                          "slip_range = [0.05, 0.6]\n", "diameter_range"),
+                                         ("load = 32.7\nwidth_range = [0.1, 0.2]\nslip_range = [0.05, 0.6]\n",
+                                          "diameter_range is required"),
+                                         ("load = 32.7\ndiameter_range = [0.2, 0.4]\nwidth_range = [0.1, 0.2]\n"
+                                          "slip_range = [0.05, 0.6]\nmax_torqe = 2\n", "max_torqe"),
+                                         ("load = 32.7\ndiameter_range = [0.2, 0.4]\nwidth_range = [0.1, 0.2]\n"
+                                          "slip_range = [0.05, 1.6]\n", "slip_range")])
+def test_cli_bad_problem_field_is_named(capsys, tmp_path, text, needle):
+    spec = tmp_path / "p.toml"
+    spec.write_text(text)
+    assert main(["optimise", "--problem", str(spec)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1
