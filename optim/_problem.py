@@ -27,7 +27,7 @@ def _pair(name, value, lo=-math.inf, hi=math.inf):
         raise ParameterError(f"{name} must be a pair LO HI, got {value!r}") from None
     if not (math.isfinite(a) and math.isfinite(b) and lo <= a < b <= hi):
         raise ParameterError(f"{name} must satisfy {lo:g} <= LO < HI <= {hi:g}, got {a:g} {b:g}")
-    return jnp.array([a, b])
+    return jnp.array([a, b], dtype=jnp.float64)
 
 
 def _limit(name, value, positive=True):
@@ -36,7 +36,7 @@ def _limit(name, value, positive=True):
     value = float(value)
     if not math.isfinite(value) or (positive and value <= 0):
         raise ParameterError(f"{name} must be a finite number{' > 0' if positive else ''}, got {value:g}")
-    return jnp.asarray(value)
+    return jnp.asarray(value, dtype=jnp.float64)
 
 
 CONSTRAINTS = ("entry_angle", "max_torque", "min_drawbar_pull", "max_sinkage", "min_ratio", "max_ratio")
@@ -104,7 +104,7 @@ class DesignProblem(eqx.Module):
         self.soil = dw.soil_preset() if soil is None else soil
         self.options = Options() if options is None else options
         check_value("yaw_deg", math.degrees(float(yaw)))
-        self.yaw = jnp.asarray(float(yaw))
+        self.yaw = jnp.asarray(float(yaw), dtype=jnp.float64)
 
     def replace(self, **changes) -> "DesignProblem":
         """A copy with some fields replaced (e.g. `options`, `soil`, `objective`)."""

@@ -155,6 +155,13 @@ class DesignResult:
                 "feasible_starts": self.feasible_starts}
 
 
+def objective_scale(problem: DesignProblem):
+    """|objective| at the box centre: the unit in which the merit function and the
+    constraint multipliers are expressed."""
+    f0, _ = evaluate_designs(problem, (0.5 * (problem.lower + problem.upper))[None])
+    return jnp.maximum(jnp.abs(f0[0]), 1e-12)
+
+
 def initial_points(starts: int, seed: int = 0) -> np.ndarray:
     """z of the starts: the box centre, then uniform random points over the box."""
     rng = np.random.default_rng(seed)
@@ -179,9 +186,7 @@ def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer:
     **Returns:** a `DesignResult`.
     """
     z = jnp.asarray(initial_points(starts, seed))
-    centre = 0.5 * (problem.lower + problem.upper)
-    f0, _ = evaluate_designs(problem, centre[None])
-    scale = jnp.maximum(jnp.abs(f0[0]), 1e-12)
+    scale = objective_scale(problem)
     m = len(CONSTRAINTS)
     lam = jnp.zeros((starts, m))
     mu = jnp.full((starts,), 10.0)

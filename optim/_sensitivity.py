@@ -1,0 +1,102 @@
+"""Sensitivity of the optimal design to the soil and the torque limit (KKT implicit differentiation).
+
+At a solution x* with free variables F (not on a bound) and active constraints A,
+
+    ∇_F L(x, λ; p) = 0,   g_A(x; p) = 0,   L = −f/s + Σ_A λ_k g_k,
+
+hold identically in the parameters p as long as the active set does not change. The
+implicit-function theorem gives
+
+    [∇²_FF L   ∇_F g_Aᵀ] [dx_F/dp]      [∂(∇_F L)/∂p]
+    [∇_F g_A       0    ] [dλ_A/dp ] = − [  ∂g_A/∂p   ],
+
+and the variables on a bound do not move. The envelope theorem gives the change of the
+optimal objective, df*/dp = −s·∂L/∂p.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from diffwheel import Soil
+
+from ._problem import CONSTRAINTS, DESIGN_VARIABLES, DesignProblem
+from ._solver import DesignResult, evaluate_design, objective_scale
+
+SOIL_PARAMETERS = ("n", "kc", "kphi", "c", "phi_deg", "K", "c1", "c2", "gamma", "K_lateral")
+DESIGN_PARAMETERS = SOIL_PARAMETERS + ("max_torque",)
+
+
+def parameter_vector(problem: DesignProblem) -> np.ndarray:
+    """DESIGN_PARAMETERS of a problem (φ in degrees)."""
+    soil = problem.soil
+    values = {k: float(getattr(soil, k)) for k in SOIL_PARAMETERS if k != "phi_deg"}
+    values["phi_deg"] = math.degrees(float(soil.phi))
+    values["max_torque"] = float(problem.max_torque)
+    return np.array([values[k] for k in DESIGN_PARAMETERS])
+
+
+def with_parameters(problem: DesignProblem, p) -> DesignProblem:
+    """`problem` with DESIGN_PARAMETERS set from the vector p (traceable)."""
+    values = dict(zip(DESIGN_PARAMETERS, p))
+    soil = Soil(phi=jnp.deg2rad(values["phi_deg"]), **{k: values[k] for k in SOIL_PARAMETERS if k != "phi_deg"})
+    return problem.replace(soil=soil, max_torque=values["max_torque"])
+
+
+@functools.partial(jax.jit, static_argnames=("free", "active"))
+def _kkt_derivatives(problem, x_star, lam, scale, p, free, active):
+    free, active = list(free), list(active)
+
+    def lagrangian(x, lam_a, p):
+        f, g, _ = evaluate_design(with_parameters(problem, p), x)
+        return -f / scale + jnp.dot(lam_a, g[jnp.array(active, dtype=int)]) if active else -f / scale
+
+    def residual(x_f, lam_a, p):
+        x = x_star.at[jnp.array(free, dtype=int)].set(x_f)
+        stationarity = jax.grad(lagrangian)(x, lam_a, p)[jnp.array(free, dtype=int)]
+        _, g, _ = evaluate_design(with_parameters(problem, p), x)
+        return jnp.concatenate([stationarity, g[jnp.array(active, dtype=int)]])
+
+    x_f = x_star[jnp.array(free, dtype=int)]
+    j_z = jnp.concatenate(jax.jacfwd(residual, argnums=(0, 1))(x_f, lam, p), axis=1)
+    j_p = jax.jacfwd(residual, argnums=2)(x_f, lam, p)
+    dz = -jnp.linalg.lstsq(j_z, j_p)[0]
+    d_objective = -scale * jax.grad(lagrangian, argnums=2)(x_star, lam, p)
+    return dz[: len(free)], d_objective
+
+
+def design_sensitivity(problem: DesignProblem, result: DesignResult) -> dict:
+    """d(D*, B*, slip*)/d(each soil parameter and the torque limit), and d(objective*)/d(·).
+
+    **Arguments:**
+
+    - `problem`: the `DesignProblem` that was solved.
+    - `result`: its `DesignResult` (the active set and multipliers are read from it).
+
+    **Returns:** `{"diameter": {param: derivative}, "width": …, "slip": …, "objective": …}`,
+    per unit of each parameter (φ per degree, the torque limit per N·m; zero for the
+    torque limit when the problem has none). Valid while the active set does not change.
+    """
+    x_star = jnp.array([result.design[k] for k in DESIGN_VARIABLES])
+    on_bound = {v.rsplit("_", 1)[0] for v in result.active_constraints if v.endswith(("_min", "_max"))
+                and v.rsplit("_", 1)[0] in DESIGN_VARIABLES}
+    free = tuple(j for j, v in enumerate(DESIGN_VARIABLES) if v not in on_bound)
+    active = tuple(k for k, name in enumerate(CONSTRAINTS) if name in result.active_constraints)
+    lam = jnp.array([result.multipliers[CONSTRAINTS[k]] for k in active])
+    p = jnp.asarray(parameter_vector(problem))
+    d_free, d_objective = (np.asarray(a) for a in
+                           _kkt_derivatives(problem, x_star, lam, objective_scale(problem), p, free, active))
+    out = {}
+    for j, var in enumerate(DESIGN_VARIABLES):
+        row = d_free[free.index(j)] if j in free else np.zeros(len(DESIGN_PARAMETERS))
+        out[var] = {name: float(v) for name, v in zip(DESIGN_PARAMETERS, row)}
+    out["objective"] = {name: float(v) for name, v in zip(DESIGN_PARAMETERS, d_objective)}
+    if "max_torque" not in problem.constraint_names():
+        for var in out:
+            out[var]["max_torque"] = 0.0
+    return out
