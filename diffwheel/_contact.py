@@ -18,7 +18,7 @@ from ._quadrature import clustered_rule
 from ._stress import (
     pressure_modulus,
     radial_stress,
-    radial_stress_from_offset,
+    bekker_stress,
     rolling_shear_displacement,
     shear_stress,
 )
@@ -47,22 +47,21 @@ def rim_nodes(theta_f, theta_m, theta_r, nodes: int):
     default) every rolling and steering output is within ~1e-10 relative of adaptive
     quadrature over n 0.8–1.3, K 0.003–0.03 m and slip 0.02–0.7; 12 give ~1e-7.
 
-    The rear node k maps (Eq. 4) to the equivalent front angle of front node k, so both
-    share the offset Δ_k = (θf − θm)·s_k from the entry angle, and the radial stress.
+    Rear node k maps (Eq. 4) onto the equivalent front angle θe = front node k, so both
+    regions share one evaluation of the stress law (`rim_radial_stress`).
 
-    **Returns:** `(theta, weight, offset)`: `theta`, `weight` of shape `(2·nodes,)` with
-    Σ weight·f(theta) ≈ ∫ f dθ; `offset` of shape `(nodes,)`.
+    **Returns:** `(theta, weight)` of shape `(2·nodes,)`, front then rear, with
+    Σ weight·f(theta) ≈ ∫ f dθ.
     """
     s, w = clustered_rule(nodes)
-    offset = (theta_f - theta_m) * s
-    theta = jnp.concatenate([theta_f - offset, theta_r + (theta_m - theta_r) * s])
+    theta = jnp.concatenate([theta_f - (theta_f - theta_m) * s, theta_r + (theta_m - theta_r) * s])
     weight = jnp.concatenate([(theta_f - theta_m) * w, (theta_m - theta_r) * w])
-    return theta, weight, offset
+    return theta, weight
 
 
-def rim_radial_stress(offset, theta_f, wheel: Wheel, soil: Soil, options: Options):
-    """Radial stress at the `rim_nodes` (front then rear region), Pa."""
-    half = radial_stress_from_offset(offset, theta_f, pressure_modulus(wheel, soil, options), soil.n)
+def rim_radial_stress(cos_theta, theta_f, wheel: Wheel, soil: Soil, options: Options):
+    """Radial stress at the `rim_nodes` from the cosines of those nodes, Pa."""
+    half = bekker_stress(cos_theta[: options.nodes] - jnp.cos(theta_f), pressure_modulus(wheel, soil, options), soil.n)
     return jnp.concatenate([half, half])
 
 
@@ -88,10 +87,10 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options):
     **Returns:** `(vertical, horizontal, torque)`.
     """
     theta_m = max_stress_angle(theta_f, slip, soil)
-    theta, weight, offset = rim_nodes(theta_f, theta_m, options.theta_r, options.nodes)
-    sigma = rim_radial_stress(offset, theta_f, wheel, soil, options)
-    tau = shear_stress(sigma, rolling_shear_displacement(theta, theta_f, slip, wheel.radius), soil.c, soil.phi, soil.K)
+    theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, options.nodes)
     cos, sin = jnp.cos(theta), jnp.sin(theta)
+    sigma = rim_radial_stress(cos, theta_f, wheel, soil, options)
+    tau = shear_stress(sigma, rolling_shear_displacement(theta, theta_f, slip, wheel.radius), soil.c, soil.phi, soil.K)
     rb = wheel.radius * wheel.width
     vertical = rb * jnp.sum(weight * (sigma * cos + tau * sin))
     horizontal = rb * jnp.sum(weight * (tau * cos - sigma * sin))

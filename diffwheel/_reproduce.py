@@ -26,8 +26,8 @@ FIG5_LOAD = 32.7
 SAMPLES = {"I": (0.12, 0.30), "II": (0.15, 0.33), "III": (0.15, 0.30), "IV": (0.15, 0.27), "V": (0.18, 0.30)}
 CLAIM_DIAMETERS = (0.25, 0.275, 0.30, 0.325, 0.35)
 CLAIM_WIDTHS = (0.10, 0.125, 0.15, 0.175, 0.20)
-CLAIM6_SLIPS = tuple(np.round(np.arange(1, 13) * 0.05, 2))
-CLAIM7_SLIPS = tuple(np.round(np.arange(1, 61) * 0.01, 2))
+CLAIM6_SLIPS = tuple(float(s) for s in np.round(np.arange(1, 13) * 0.05, 2))
+CLAIM7_SLIPS = tuple(float(s) for s in np.round(np.arange(1, 61) * 0.01, 2))
 CLAIM7_WINDOW = (0.15, 0.25)
 
 CLAIM_TEXT = {

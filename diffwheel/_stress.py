@@ -29,17 +29,17 @@ def pressure_modulus(wheel: Wheel, soil: Soil, options: Options):
     return (soil.kc / B + soil.kphi) * r**soil.n
 
 
-def radial_stress_from_offset(offset, theta_f, k_eq, n):
-    """σ = k_eq (cos(θf − Δ) − cos θf)^n at offset Δ = θf − θe >= 0 from the entry angle, Pa.
+def bekker_stress(cosine_difference, k_eq, n):
+    """The stress law of Eqs. 3–4: σ = k_eq·(cos θe − cos θf)^n, Pa, zero where the
+    difference is not positive.
 
-    The difference of cosines is written 2 sin(θf − Δ/2) sin(Δ/2), which keeps full
-    relative precision where the stress vanishes. This is the stress law of Eqs. 3–4;
-    `radial_stress` maps a rim angle to its offset.
+    Written as k_eq·exp(n·ln d) so that its derivatives reuse the value (σ·n/d and σ·ln d)
+    instead of evaluating a second power.
     """
-    base = 2.0 * jnp.sin(theta_f - 0.5 * offset) * jnp.sin(0.5 * offset)
-    positive = base > 0
-    # The double `where` keeps the gradient of 0**n finite at the contact edges.
-    return jnp.where(positive, k_eq * jnp.where(positive, base, 1.0) ** n, 0.0)
+    positive = cosine_difference > 0
+    # The double `where` keeps the gradient finite at the contact edges, where d = 0.
+    safe = jnp.where(positive, cosine_difference, 1.0)
+    return jnp.where(positive, k_eq * jnp.exp(n * jnp.log(safe)), 0.0)
 
 
 def radial_stress(theta, theta_f, theta_m, theta_r, k_eq, n):
@@ -58,20 +58,18 @@ def radial_stress(theta, theta_f, theta_m, theta_r, k_eq, n):
 
     **Returns:** σ(θ) >= 0, Pa (zero outside the contact).
     """
-    rear = (theta - theta_r) / (theta_m - theta_r) * (theta_f - theta_m)
-    offset = jnp.where(theta >= theta_m, theta_f - theta, rear)
+    rear = theta_f - (theta - theta_r) / (theta_m - theta_r) * (theta_f - theta_m)
+    theta_e = jnp.where(theta >= theta_m, theta, rear)
     inside = (theta >= theta_r) & (theta <= theta_f)
-    return jnp.where(inside, radial_stress_from_offset(jnp.clip(offset, 0.0, None), theta_f, k_eq, n), 0.0)
+    return jnp.where(inside, bekker_stress(jnp.cos(theta_e) - jnp.cos(theta_f), k_eq, n), 0.0)
 
 
 def rolling_shear_displacement(theta, theta_f, slip, radius):
     """Shear displacement of the soil under a rolling rim (Eq. 7), m.
 
-    j(θ) = r[(θf − θ) − (1 − i)(sin θf − sin θ)], with sin θf − sin θ written as
-    2 cos((θf + θ)/2) sin((θf − θ)/2) for precision near θf.
+    j(θ) = r[(θf − θ) − (1 − i)(sin θf − sin θ)].
     """
-    half = 0.5 * (theta_f - theta)
-    return radius * (2.0 * half - (1.0 - slip) * 2.0 * jnp.cos(theta_f - half) * jnp.sin(half))
+    return radius * ((theta_f - theta) - (1.0 - slip) * (jnp.sin(theta_f) - jnp.sin(theta)))
 
 
 def shear_stress(normal_stress, displacement, cohesion, phi, modulus):
