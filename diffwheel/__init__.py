@@ -48,6 +48,7 @@ from ._rolling import (  # noqa: E402
     rolling_performance,
     rolling_state,
 )
+from ._sensitivity import SENSITIVITY_INPUTS, SENSITIVITY_OUTPUTS, sensitivity  # noqa: E402
 from ._steering import (  # noqa: E402
     SteeringMoment,
     lateral_bulldozing_moment,
@@ -67,3 +68,5 @@ from ._stress import (  # noqa: E402
 )
 
 __version__ = "0.1.0"
+
+from ._sweep import GRID_KEYS, sweep, write_csv, write_netcdf  # noqa: E402

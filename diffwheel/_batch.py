@@ -36,7 +36,10 @@ OUTPUT_UNITS = {"theta_f": "rad", "theta_m": "rad", "sinkage": "m", "drawbar_pul
                 "steering_moment_shear": "N m", "steering_moment_longitudinal": "N m",
                 "steering_moment_lateral_bulldozing": "N m", "steering_moment_lateral_friction": "N m",
                 "psi": "1", "eta_s": "1", "chi": "1"}
-DEFAULT_CHUNK = 32768
+# Points per device per compiled call. Small enough for the vmapped model's temporaries
+# (2·nodes² values a point in the rim-shear integral) to stay in cache: on a 2-core Xeon,
+# 2048 gave ~1.6x the points/s of 32768, at under half the peak memory.
+DEFAULT_CHUNK = 2048
 AXIS = "points"
 
 
@@ -137,14 +140,20 @@ def evaluate_range(inputs, start: int, stop: int, soil: Soil, options: Options, 
         yield a, b, {k: np.where(bad, np.nan, v) if k in OUTPUT_KEYS else v for k, v in out.items()}
 
 
-def check_inputs(names) -> None:
-    """Raise `ParameterError` unless `names` are VARIABLES that include OPERATING_INPUTS."""
-    unknown = set(names) - set(VARIABLES)
-    if unknown:
-        raise ParameterError(f"unknown input {sorted(unknown)[0]!r}; known: {', '.join(VARIABLES)}")
-    missing = [k for k in OPERATING_INPUTS if k not in names]
-    if missing:
-        raise ParameterError(f"{missing[0]} must be given")
+def collect(pieces, total: int, on_chunk=None) -> dict:
+    """The `(start, stop, outputs)` pieces of `evaluate_range` gathered into flat arrays.
+
+    **Arguments:** `pieces`; `total` points in all; `on_chunk`: optional callback
+    `(done, total)` after each piece.
+    """
+    results = {k: np.empty(total) for k in OUTPUT_KEYS}
+    results["status"] = np.empty(total, dtype=np.int32)
+    for start, stop, out in pieces:
+        for k in results:
+            results[k][start:stop] = out[k]
+        if on_chunk is not None:
+            on_chunk(stop, total)
+    return results
 
 
 def evaluate_many(values: dict, soil: Soil, options: Options = Options(), chunk: int = DEFAULT_CHUNK,
@@ -156,24 +165,23 @@ def evaluate_many(values: dict, soil: Soil, options: Options = Options(), chunk:
     - `values`: mapping of VARIABLES names to arrays (or scalars) that broadcast to one
       shape; OPERATING_INPUTS are required (SI units, yaw in rad).
     - `soil`, `options`: inputs shared by every point.
-    - `chunk`: points per compiled call; memory is O(chunk).
+    - `chunk`: points per device per compiled call; memory is O(chunk).
     - `on_chunk`: optional callback `(done, total)` after each chunk (progress bars).
 
     **Returns:** dict of NumPy arrays of the broadcast shape: every OUTPUT_KEYS entry (NaN
     where the status is not ok) and `status` (0 ok, 1 sinks past axle, 2 not converged).
     """
-    check_inputs(values)
+    unknown = set(values) - set(VARIABLES)
+    if unknown:
+        raise ParameterError(f"unknown input {sorted(unknown)[0]!r}; known: {', '.join(VARIABLES)}")
+    missing = [k for k in OPERATING_INPUTS if k not in values]
+    if missing:
+        raise ParameterError(f"{missing[0]} must be given")
     arrays = np.broadcast_arrays(*[np.asarray(values[k], dtype=np.float64) for k in values])
     shape = arrays[0].shape
     flat = {k: a.ravel() for k, a in zip(values, arrays)}
     total = math.prod(shape)
-    results = {k: np.empty(total) for k in OUTPUT_KEYS}
-    results["status"] = np.empty(total, dtype=np.int32)
     pieces = evaluate_range(lambda a, b: {k: v[a:b] for k, v in flat.items()}, 0, total, soil, options,
                             chunk_size(total, chunk))
-    for start, stop, out in pieces:
-        for k in results:
-            results[k][start:stop] = out[k]
-        if on_chunk is not None:
-            on_chunk(stop, total)
+    results = collect(pieces, total, on_chunk)
     return {k: v.reshape(shape) for k, v in results.items()}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -39,3 +40,20 @@ def save_figure(fig, path: str | Path, **kwargs) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=Path(path).suffix.lstrip(".") or "png", **kwargs)
     plt.close(fig)
+
+
+def replace_path(source: str | Path, path: str | Path) -> None:
+    """Rename `source` onto `path`, which may be a file or a non-empty directory.
+
+    A directory cannot be renamed over a non-empty one, so an existing `path` is first
+    moved aside and removed afterwards: readers see the old `path`, briefly none, then
+    the new one — never a mixture.
+    """
+    path = Path(path)
+    if not path.exists():
+        os.replace(source, path)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.", dir=path.parent))
+    os.replace(path, old / path.name)
+    os.replace(source, path)
+    shutil.rmtree(old)

@@ -10,12 +10,16 @@ import argparse
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
+from ._batch import DEFAULT_CHUNK, OUTPUT_UNITS
 from ._evaluate import evaluate_point
 from ._params import PRESETS, ParameterError, Wheel, build_inputs, check_value, load_toml, parse_setting
+from ._sweep import GRID_KEYS, sweep, write_csv, write_netcdf
 
 EXIT_BAD_INPUT = 2
 
@@ -53,25 +57,26 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "(bekker|paper), bulldozing (true|false)")
 
 
-def add_operating_arguments(parser: argparse.ArgumentParser) -> None:
-    """The wheel and operating-point flags of `evaluate` and `sensitivity`."""
-    parser.add_argument("--diameter", type=_number("diameter"), required=True, help="wheel diameter D, m")
-    parser.add_argument("--width", type=_number("width"), required=True, help="wheel width B, m")
-    parser.add_argument("--load", type=_number("load"), required=True, help="vertical load W, N")
-    parser.add_argument("--slip", type=_number("slip"), required=True, help="slip ratio i, 0 <= i < 1")
-    parser.add_argument("--yaw", type=_number("yaw"), default=25.0, help="steering yaw angle beta, deg (default 25)")
+def add_operating_arguments(parser: argparse.ArgumentParser, value=_number) -> None:
+    """The wheel and operating-point flags: numbers (`evaluate`, `sensitivity`) or, with
+    `value=_grid`, grids (`sweep`)."""
+    parser.add_argument("--diameter", type=value("diameter"), required=True, help="wheel diameter D, m")
+    parser.add_argument("--width", type=value("width"), required=True, help="wheel width B, m")
+    parser.add_argument("--load", type=value("load"), required=True, help="vertical load W, N")
+    parser.add_argument("--slip", type=value("slip"), required=True, help="slip ratio i, 0 <= i < 1")
+    parser.add_argument("--yaw", type=value("yaw"), default=25.0, help="steering yaw angle beta, deg (default 25)")
 
 
-def model_inputs(args):
-    """(Soil, Options) from --soil and --set."""
+def model_inputs(args, settings=None):
+    """(Soil, Options) from --soil and the --set pairs (`settings`, default `args.settings`)."""
     soil = args.soil
-    settings = {}
+    values = {}
     if soil.endswith(".toml") or Path(soil).is_file():
         spec = load_toml(soil)
-        soil, settings = spec["preset"], spec["settings"]
-    for key, value in args.settings:
-        settings[key] = parse_setting(key, value)
-    return build_inputs(settings, soil)
+        soil, values = spec["preset"], spec["settings"]
+    for key, value in args.settings if settings is None else settings:
+        values[key] = parse_setting(key, value)
+    return build_inputs(values, soil)
 
 
 def operating_point(args):
@@ -82,9 +87,7 @@ def operating_point(args):
     return Wheel(args.diameter, args.width), args.load, args.slip, math.radians(args.yaw)
 
 
-_UNITS = {"theta_f": "rad", "theta_m": "rad", "sinkage": "m", "drawbar_pull": "N",
-          "bulldozing_resistance": "N", "torque": "N m", "steering_moment": "N m",
-          "psi": "-", "eta_s": "-", "chi": "-"}
+_UNITS = {k: "-" if unit == "1" else unit for k, unit in OUTPUT_UNITS.items()}
 
 
 def _table(values: dict) -> str:
@@ -116,14 +119,202 @@ def cmd_evaluate(args) -> int:
 def cmd_reproduce(args) -> int:
     from . import _reproduce
 
+    import optim
+
     soil, options = model_inputs(args)
-    claims = _reproduce.reproduce(Path(args.out), soil, options, progress=sys.stderr)
+    claims = _reproduce.reproduce(Path(args.out), soil, options, progress=sys.stderr,
+                                  extra_sections=[optim.optimal_wheel_section])
     if args.json:
         print(json.dumps(claims, indent=2))
     else:
         for c in claims["claims"]:
             print(f"claim {c['id']}: {'holds' if c['holds'] else 'does not hold'} — {c['claim']}")
         print(f"wrote {args.out}/REPORT.md, claims.json and figures")
+    return 0
+
+
+def parse_range(name: str, text: str) -> np.ndarray:
+    """`X` (one value) or `LO:HI:N` (N evenly spaced values including both ends)."""
+    parts = text.split(":")
+    try:
+        if len(parts) == 1:
+            return np.array([float(text)])
+        if len(parts) != 3:
+            raise ValueError
+        lo, hi, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise ParameterError(f"{name} takes a number or LO:HI:N (N a whole number), got {text!r}") from None
+    if count < 1 or (count == 1 and lo != hi):
+        raise ParameterError(f"{name}: LO:HI:N needs N >= 2, or N = 1 with LO = HI, got {text!r}")
+    return np.linspace(lo, hi, count)
+
+
+def _grid(name):
+    def convert(text):
+        try:
+            return parse_range(name, text)
+        except ParameterError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+    return convert
+
+
+class _ProgressBar:
+    """`on_chunk(done, total)` callback drawing a bar on a stream, at most 10 times a second."""
+
+    def __init__(self, stream, width: int = 30):
+        self.stream, self.width = stream, width
+        self.start = self.resumed = self.shown = None
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.perf_counter()
+        if self.start is None:
+            self.start, self.resumed = now, done
+        if done < total and self.shown is not None and now - self.shown < 0.1:
+            return
+        self.shown = now
+        filled = self.width * done // max(total, 1)
+        self.stream.write(f"\rsweep |{'#' * filled}{' ' * (self.width - filled)}| {done}/{total} points, "
+                          f"{now - self.start:.1f} s" + ("\n" if done == total else ""))
+        self.stream.flush()
+
+
+SWEEP_FORMATS = (".nc", ".csv", ".zarr")
+
+
+def cmd_sweep(args) -> int:
+    out = Path(args.out)
+    if out.suffix not in SWEEP_FORMATS:
+        raise ParameterError(f"--out must end in {', '.join(SWEEP_FORMATS)}, got {args.out!r}")
+    # Numeric keys may take a range; any other value is left to parse_setting to judge.
+    ranged = {k: v for k, v in args.settings if ":" in v and k in GRID_KEYS}
+    soil, options = model_inputs(args, [(k, v) for k, v in args.settings if k not in ranged])
+    grid = {k: parse_range(k, v) for k, v in ranged.items()}
+    bar = _ProgressBar(sys.stderr)
+    started = time.perf_counter()
+    ds = sweep(soil, options, diameter=args.diameter, width=args.width, load=args.load, slip=args.slip,
+               yaw=np.radians(args.yaw), store=out if out.suffix == ".zarr" else None, chunk=args.chunk,
+               on_chunk=bar, **grid)
+    if out.suffix == ".nc":
+        write_netcdf(ds, out)
+    elif out.suffix == ".csv":
+        write_csv(ds, out)
+    seconds = time.perf_counter() - started
+    points = int(ds.status.size)
+    summary = {"points": points, "seconds": round(seconds, 3),
+               "points_per_second": round((points - bar.resumed) / seconds, 1),
+               "devices": jax.device_count(), "infeasible": int((ds.status.values != 0).sum())}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"wrote {out}: {points} points ({summary['infeasible']} infeasible) in {seconds:.1f} s, "
+              f"{summary['points_per_second']:.0f} points/s on {summary['devices']} device(s)")
+    return 0
+
+
+def cmd_sensitivity(args) -> int:
+    from ._sensitivity import sensitivity, sensitivity_report
+
+    soil, options = model_inputs(args)
+    wheel, load, slip, yaw = operating_point(args)
+    table = sensitivity(wheel, soil, load, slip, yaw, options)
+    if args.out:
+        heading = (f"At D = {args.diameter:g} m, B = {args.width:g} m, W = {args.load:g} N, i = {args.slip:g}, "
+                   f"yaw = {args.yaw:g} deg, soil = {args.soil}" + "".join(f", {k} = {v}" for k, v in args.settings) + ".")
+        sensitivity_report(table, args.out, heading)
+    if args.json:
+        print(json.dumps(table, indent=2))
+    elif not args.out:
+        from ._sensitivity import ranked_inputs
+
+        for output in table:
+            top = ", ".join(f"{k} {e:+.3g}" for k, e in ranked_inputs(table, output)[:5])
+            print(f"{output}: {top}")
+    return 0
+
+
+def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
+    """The design-problem flags of `optimise` and `pareto` (or `--problem FILE.toml`)."""
+    parser.add_argument("--problem", metavar="FILE.toml",
+                        help="a TOML file with the fields below (load, diameter_range = [lo, hi], ...); flags override it")
+    parser.add_argument("--load", type=_number("load"), help="vertical load W, N")
+    for name, unit in (("diameter", "m"), ("width", "m"), ("slip", "-")):
+        parser.add_argument(f"--{name}-range", nargs=2, type=_number(f"{name}-range"), metavar=("LO", "HI"),
+                            help=f"box of the {name}, {unit}")
+    parser.add_argument("--max-torque", type=_number("max-torque"), help="driving torque limit, N m")
+    parser.add_argument("--min-drawbar-pull", type=_number("min-drawbar-pull"), help="least drawbar pull, N")
+    parser.add_argument("--max-sinkage", type=_number("max-sinkage"), help="largest sinkage, m")
+    parser.add_argument("--ratio-range", nargs=2, type=_number("ratio-range"), metavar=("LO", "HI"),
+                        help="bounds on the width-diameter ratio B/D")
+    parser.add_argument("--objective", choices=("chi", "psi", "eta_s"), help="quantity maximised (default chi)")
+    parser.add_argument("--yaw", type=_number("yaw"), help="steering yaw angle, deg (default 25)")
+    parser.add_argument("--starts", type=int, default=16, help="starts run together (default 16)")
+
+
+def design_problem(args):
+    """A DesignProblem from --problem and the problem flags."""
+    import tomllib
+
+    from optim import PROBLEM_FIELDS, problem_from_spec
+
+    spec, source = {}, "problem"
+    if args.problem:
+        source = f"problem file {args.problem}"
+        try:
+            spec = tomllib.loads(Path(args.problem).read_text())
+        except FileNotFoundError:
+            raise ParameterError(f"{source}: no such file") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+            raise ParameterError(f"{source}: not valid TOML ({err})") from None
+    flags = {"load": args.load, "diameter_range": args.diameter_range, "width_range": args.width_range,
+             "slip_range": args.slip_range, "max_torque": args.max_torque, "min_drawbar_pull": args.min_drawbar_pull,
+             "max_sinkage": args.max_sinkage, "ratio_range": args.ratio_range, "objective": args.objective,
+             "yaw_deg": args.yaw}
+    spec.update({k: v for k, v in flags.items() if v is not None})
+    if not 1 <= args.starts <= 1024:
+        raise ParameterError(f"starts must be an integer in [1, 1024], got {args.starts}")
+    soil, options = model_inputs(args)
+    return problem_from_spec({k: spec.get(k) for k in PROBLEM_FIELDS} | {k: v for k, v in spec.items()
+                                                                        if k not in PROBLEM_FIELDS}, soil, options, source)
+
+
+def cmd_optimise(args) -> int:
+    import optim
+
+    problem = design_problem(args)
+    result = optim.optimise(problem, starts=args.starts, progress=sys.stderr)
+    if args.plot:
+        optim.plot_design_path(problem, result, args.plot)
+    summary = result.as_json()
+    if args.sensitivity:
+        summary["design_sensitivity"] = optim.design_sensitivity(problem, result)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        d = result.design
+        print(f"optimum: D = {d['diameter']:.5g} m, B = {d['width']:.5g} m, slip = {d['slip']:.4g}; "
+              f"objective = {result.objective:.6g} ({'converged' if result.converged else 'NOT converged'}, "
+              f"{result.iterations} iterations, KKT residual {result.kkt_residual:.2g})")
+        print(f"active constraints: {', '.join(result.active_constraints) or 'none'}")
+        print(_table({k: summary[k] for k in ("chi", "psi", "eta_s", "torque", "drawbar_pull", "sinkage",
+                                              "steering_moment")}))
+    return 0 if result.converged else 1
+
+
+def cmd_pareto(args) -> int:
+    import optim
+
+    problem = design_problem(args)
+    if args.points < 2:
+        raise ParameterError(f"points must be an integer >= 2, got {args.points}")
+    front = optim.pareto_front(problem, np.linspace(0.0, 1.0, args.points), starts=args.starts, progress=sys.stderr)
+    if args.plot:
+        optim.plot_pareto(front, args.plot)
+    if args.json:
+        print(json.dumps({"front": front}, indent=2))
+    else:
+        for p in front:
+            print(f"A1 = {p['A1']:.2f}: D = {p['diameter']:.4g} m, B = {p['width']:.4g} m, slip = {p['slip']:.3g}, "
+                  f"psi = {p['psi']:.5g}, eta_s = {p['eta_s']:.5g}")
     return 0
 
 
@@ -142,7 +333,78 @@ def build_parser() -> argparse.ArgumentParser:
     add_model_arguments(p)
     p.add_argument("--json", action="store_true", help="also print claims.json")
     p.set_defaults(run=cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="every output over a grid of inputs, to .nc, .csv or .zarr",
+                       description="Each grid flag takes a number (fixed) or LO:HI:N (N evenly spaced "
+                                   "values including both ends); so does --set KEY=... for numeric keys.")
+    add_operating_arguments(p, value=_grid)
+    add_model_arguments(p)
+    p.add_argument("--out", required=True, help="output file: .nc (NetCDF), .csv, or .zarr (resumable)")
+    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK,
+                   help=f"points per device per compiled call (default {DEFAULT_CHUNK}); memory grows with it")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.set_defaults(run=cmd_sweep)
+
+    p = sub.add_parser("sensitivity", help="gradients and elasticities of every output to every input")
+    add_operating_arguments(p)
+    add_model_arguments(p)
+    p.add_argument("--json", action="store_true", help="print {output: {input: {gradient, elasticity}}}")
+    p.add_argument("--out", metavar="DIR", help="write REPORT.md and tornado.png into DIR")
+    p.set_defaults(run=cmd_sensitivity)
+
+    p = sub.add_parser("optimise", help="the objective-maximising wheel under size and torque constraints")
+    add_problem_arguments(p)
+    add_model_arguments(p)
+    p.add_argument("--json", action="store_true", help="print the optimum as one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the path over the objective map")
+    p.add_argument("--sensitivity", action="store_true",
+                   help="add d(D*, B*, slip*)/d(soil parameters, torque limit) by KKT implicit differentiation")
+    p.set_defaults(run=cmd_optimise)
+
+    p = sub.add_parser("pareto", help="traction-steering trade-off of chi-optimal wheels over A1")
+    add_problem_arguments(p)
+    add_model_arguments(p)
+    p.add_argument("--points", type=int, default=11, help="values of A1 from 0 to 1 (default 11)")
+    p.add_argument("--json", action="store_true", help="print the front as JSON")
+    p.add_argument("--plot", metavar="FILE.png", help="draw psi against eta_s")
+    p.set_defaults(run=cmd_pareto)
     return parser
+
+
+def reference_markdown() -> str:
+    """The CLI reference (docs/cli.md), generated from the parser itself."""
+    import os
+
+    # argparse wraps usage lines to the terminal width; fix it so the file is reproducible.
+    saved, os.environ["COLUMNS"] = os.environ.get("COLUMNS"), "100"
+    try:
+        parser = build_parser()
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        usages = {name: p.format_usage().strip() for name, p in sub.choices.items()}
+    finally:
+        if saved is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = saved
+    lines = ["# Command-line reference", "",
+             "Generated from the parser by `python -c 'import diffwheel.cli as c; print(c.reference_markdown())'`;",
+             "a test keeps this file equal to that output. Every command exits with status 2 and one line",
+             "on stderr for bad input.", ""]
+    for name, p in sub.choices.items():
+        lines += [f"## diffwheel {name}", "", sub._name_parser_map[name].description or
+                  next(a.help for a in sub._choices_actions if a.dest == name), "", "```", usages[name], "```", "",
+                  "| flag | meaning |", "|---|---|"]
+        for action in p._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            flags = ", ".join(action.option_strings)
+            meta = f" {' '.join(action.metavar) if isinstance(action.metavar, tuple) else action.metavar}" \
+                if action.metavar else ""
+            choices = f" (one of {', '.join(map(str, action.choices))})" if action.choices else ""
+            required = " (required)" if action.required else ""
+            lines.append(f"| `{flags}{meta.replace('|', '/')}` | {(action.help or '').replace('|', '/')}{choices}{required} |")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:

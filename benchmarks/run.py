@@ -1,0 +1,244 @@
+"""Speed and memory of diffwheel against a plain SciPy baseline, in one run.
+
+    python benchmarks/run.py [--quick]
+
+writes benchmarks/results.json (atomically) and prints it. Measured:
+
+- steady-state points/s of the rolling model alone and of the full χ (rolling +
+  steering + indices), compiled, over random feasible points;
+- the cost of the gradient of χ with respect to every input (reverse mode) relative to
+  one forward evaluation of χ;
+- compile time of the full model's chunk function;
+- peak RSS and points/s of a 10^7-point `diffwheel sweep` to .zarr in a subprocess
+  (10^5 with --quick), including start-up, compilation and writing;
+- the same work per point by the SciPy baseline `tests/reference.py` (adaptive QUADPACK
+  quad at epsrel 1e-13 and brentq per point), and the ratios;
+- where the time goes: the cost of each stage of the model, per point.
+
+Every core is used: unless XLA_FLAGS is set, the host platform is split into one JAX
+device per core.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count()}")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import resource  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import diffwheel as dw  # noqa: E402
+from diffwheel import _batch  # noqa: E402
+from diffwheel._contact import contact, load_capacity  # noqa: E402
+from diffwheel._io import write_text  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests"))
+import reference  # noqa: E402
+
+TARGETS = {"full_chi_points_per_second": 100_000, "rolling_points_per_second": 250_000,
+           "gradient_over_forward": 3.0, "compile_seconds": 10.0, "sweep_peak_rss_gb": 2.0,
+           "speedup_over_scipy": 5_000}
+# The random points: the paper's soil, wheels and loads around its operating points.
+RANGES = dict(diameter=(0.2, 0.4), width=(0.1, 0.2), load=(20.0, 80.0), slip=(0.05, 0.6))
+YAW = np.radians(25.0)
+
+
+def random_points(count: int, seed: int = 0) -> dict:
+    rng = np.random.default_rng(seed)
+    points = {k: rng.uniform(lo, hi, count) for k, (lo, hi) in RANGES.items()}
+    points["yaw"] = np.full(count, YAW)
+    return points
+
+
+def best_time(function, repeat: int = 3) -> float:
+    """Shortest wall time of `repeat` calls (the machine may be shared)."""
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        jax.block_until_ready(function())
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def rolling_outputs(values, soil, options):
+    out = dw.rolling_state(dw.Wheel(values["diameter"], values["width"]), soil, values["load"], values["slip"],
+                           options)
+    return {"drawbar_pull": out.drawbar_pull, "torque": out.torque, "sinkage": out.sinkage, "status": out.status}
+
+
+def throughput(run, points: dict, soil, options) -> float:
+    """Steady-state points/s of a `_batch.sharded` function over `points`, chunk by chunk."""
+    total = len(points["diameter"])
+    size = _batch.chunk_size(total)
+    chunks = [{k: v[a:a + size] for k, v in points.items()} for a in range(0, total, size)]
+    run(chunks[0], soil, options)  # compile
+    return total / best_time(lambda: [run(c, soil, options) for c in chunks])
+
+
+def compile_seconds(points: dict, soil, options) -> float:
+    """First call of the full model's chunk function minus a steady call: compilation."""
+    first = time.perf_counter()
+    _batch._evaluate_chunk(points, soil, options)
+    first = time.perf_counter() - first
+    return first - best_time(lambda: _batch._evaluate_chunk(points, soil, options), repeat=2)
+
+
+def gradient_ratio(count: int, soil, options) -> dict:
+    """Time of d χ / d (every input) per point, relative to χ alone (one device, vmapped)."""
+    points = random_points(count, seed=1)
+    for key in _batch.SOIL_INPUTS:
+        points[key] = np.full(count, float(getattr(soil, key)))
+    for key in _batch.OPTION_INPUTS:
+        points[key] = np.full(count, float(getattr(options, key)))
+
+    def chi(values):
+        return _batch.point_outputs(values, soil, options)["chi"]
+
+    forward = jax.jit(jax.vmap(chi))
+    reverse = jax.jit(jax.vmap(jax.grad(chi)))
+    jax.block_until_ready((forward(points), reverse(points)))
+    t_forward = best_time(lambda: forward(points))
+    t_reverse = best_time(lambda: reverse(points))
+    return {"inputs": len(points), "forward_us_per_point": 1e6 * t_forward / count,
+            "gradient_us_per_point": 1e6 * t_reverse / count, "gradient_over_forward": t_reverse / t_forward}
+
+
+def stage_costs(count: int, soil, options) -> dict:
+    """µs per point of each stage (one device, vmapped): where the time goes."""
+    p = {k: jnp.asarray(v) for k, v in random_points(count, seed=2).items()}
+    wheel = jax.vmap(dw.Wheel)(p["diameter"], p["width"])
+    theta = jnp.full(count, 0.5)
+    per_point = jax.vmap(lambda f, w, i, wh: load_capacity(f, wh, soil, i, options))
+    slope = jax.vmap(jax.value_and_grad(lambda f, w, i, wh: jnp.log(load_capacity(f, wh, soil, i, options))))
+    solve = jax.vmap(lambda w, i, wh: contact(wh, soil, w, i, options))
+    rolling = jax.vmap(lambda w, i, wh: dw.rolling_state(wh, soil, w, i, options))
+    states = jax.jit(solve)(p["load"], p["slip"], wheel)
+    steering = jax.vmap(lambda s, y, wh: dw.steering_moment_parts(s, wh, soil, y, options))
+    full = jax.vmap(lambda w, i, y, wh: dw.performance_state(wh, soil, w, i, y, options))
+    cases = {
+        "load_integral": (per_point, (theta, p["load"], p["slip"], wheel)),
+        "load_integral_value_and_slope": (slope, (theta, p["load"], p["slip"], wheel)),
+        "entry_angle_solve": (solve, (p["load"], p["slip"], wheel)),
+        "rolling": (rolling, (p["load"], p["slip"], wheel)),
+        "steering_at_solved_contact": (steering, (states, p["yaw"], wheel)),
+        "full_chi": (full, (p["load"], p["slip"], p["yaw"], wheel)),
+    }
+    costs = {}
+    for name, (function, args) in cases.items():
+        compiled = jax.jit(function)
+        jax.block_until_ready(compiled(*args))
+        costs[name] = 1e6 * best_time(lambda: compiled(*args)) / count
+    # Each Newton step evaluates the load integral and its slope; the Bekker start is cheap.
+    costs["solve_over_value_and_slope"] = costs["entry_angle_solve"] / costs["load_integral_value_and_slope"]
+    return {"us_per_point": costs, "rim_nodes": 2 * options.nodes,
+            "rim_shear_nodes": 2 * options.nodes * options.nodes, "ns_per_element": elementwise_costs()}
+
+
+def elementwise_costs(count: int = 1 << 16) -> dict:
+    """ns per float64 element of the operations the rim integrands are made of (one device)."""
+    x = jnp.linspace(0.1, 1.0, count)
+    operations = {"multiply_add": lambda x: 1.5 * x + 0.5, "sqrt": jnp.sqrt, "exp": jnp.exp, "expm1": jnp.expm1,
+                  "log": jnp.log, "sin": jnp.sin, "cos": jnp.cos, "tan": jnp.tan, "power": lambda x: x**1.125}
+    costs = {}
+    for name, operation in operations.items():
+        compiled = jax.jit(operation)
+        jax.block_until_ready(compiled(x))
+        costs[name] = 1e9 * best_time(lambda: compiled(x), repeat=5) / count
+    return costs
+
+
+def scipy_baseline(count: int) -> dict:
+    """Points/s of tests/reference.py: rolling alone, and everything χ needs."""
+    p = random_points(count, seed=3)
+    rows = [tuple(float(p[k][j]) for k in ("diameter", "width", "load", "slip", "yaw")) for j in range(count)]
+    start = time.perf_counter()
+    for D, B, W, i, _ in rows:
+        reference.rolling(D, B, W, i, reference.SOIL_TABLE1)
+    rolling = count / (time.perf_counter() - start)
+    start = time.perf_counter()
+    for D, B, W, i, yaw in rows:
+        reference.indices(D, B, W, i, yaw, reference.SOIL_TABLE1)   # one θf solve, rolling, steering, χ
+    return {"points": count, "rolling_points_per_second": rolling,
+            "full_chi_points_per_second": count / (time.perf_counter() - start)}
+
+
+def sweep_subprocess(sizes: tuple) -> dict:
+    """`diffwheel sweep` of prod(sizes) points to .zarr in a child: its summary and peak RSS."""
+    grid = dict(diameter=(0.2, 0.4), width=(0.1, 0.2), load=(20.0, 80.0), slip=(0.05, 0.6))
+    args = [a for (k, (lo, hi)), n in zip(grid.items(), sizes) for a in (f"--{k}", f"{lo}:{hi}:{n}")]
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "diffwheel.cli", "sweep", *args, "--out",
+                               str(Path(tmp) / "sweep.zarr"), "--json"],
+                              capture_output=True, text=True, check=True)
+        seconds = time.perf_counter() - start
+    summary = json.loads(proc.stdout)
+    # ru_maxrss is in KiB on Linux; the child is the only one waited for so far.
+    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    return {"grid": list(sizes), "summary": summary, "wall_seconds_with_startup": seconds,
+            "end_to_end_points_per_second": summary["points"] / seconds, "peak_rss_gb": rss / 1e9}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smaller sizes (a 10^5-point sweep)")
+    parser.add_argument("--out", default=str(HERE / "results.json"))
+    args = parser.parse_args(argv)
+    load_before = os.getloadavg()[0]  # the machine may be shared: say how busy it was
+    soil, options = dw.build_inputs({})
+    devices = jax.device_count()
+    chunk = _batch.chunk_size(1 << 40)
+    count = 1 << (15 if args.quick else 18)
+    # First, while nothing is compiled: the RSS of the child must not count ours.
+    sweep = sweep_subprocess((100, 10, 10, 10) if args.quick else (100, 100, 100, 10))
+    points = random_points(count)
+    results = {
+        "date": time.strftime("%Y-%m-%d %H:%M"), "quick": args.quick,
+        "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
+                    "jax": jax.__version__, "devices": devices, "xla_flags": os.environ.get("XLA_FLAGS", ""),
+                    "load_average_1min_at_start": load_before},
+        "compile_seconds": compile_seconds({k: v[:chunk] for k, v in points.items()}, soil, options),
+        "full_chi_points_per_second": throughput(_batch._evaluate_chunk, points, soil, options),
+        "rolling_points_per_second": throughput(_batch.sharded(rolling_outputs), points, soil, options),
+        "gradient": gradient_ratio(4096 if args.quick else 16384, soil, options),
+        "sweep": sweep,
+        "scipy": scipy_baseline(20 if args.quick else 200),
+        "stages": stage_costs(4096 if args.quick else 16384, soil, options),
+    }
+    results["machine"]["load_average_1min_at_end"] = os.getloadavg()[0]
+    scipy = results["scipy"]
+    results["speedup_over_scipy"] = {
+        "full_chi_steady": results["full_chi_points_per_second"] / scipy["full_chi_points_per_second"],
+        "rolling_steady": results["rolling_points_per_second"] / scipy["rolling_points_per_second"],
+        "sweep_end_to_end": sweep["end_to_end_points_per_second"] / scipy["full_chi_points_per_second"],
+    }
+    measured = {"full_chi_points_per_second": results["full_chi_points_per_second"],
+                "rolling_points_per_second": results["rolling_points_per_second"],
+                "gradient_over_forward": results["gradient"]["gradient_over_forward"],
+                "compile_seconds": results["compile_seconds"], "sweep_peak_rss_gb": sweep["peak_rss_gb"],
+                "speedup_over_scipy": results["speedup_over_scipy"]["sweep_end_to_end"]}
+    results["targets"] = {k: {"target": TARGETS[k], "measured": v,
+                              "met": v <= TARGETS[k] if k in ("gradient_over_forward", "compile_seconds",
+                                                                "sweep_peak_rss_gb") else v >= TARGETS[k]}
+                          for k, v in measured.items()}
+    text = json.dumps(results, indent=2)
+    write_text(args.out, text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,326 @@
+"""Sweeps: the model over a grid of inputs, as an `xarray.Dataset`, in memory or on disk.
+
+A sweep is the outer product of 1-D coordinate arrays (diameter, width, load, slip, yaw
+and any numeric soil or option parameter). Points are numbered in C order over the grid;
+they are evaluated in chunks by `_batch.evaluate_range` (jit + vmap, sharded over every
+JAX device), so memory is O(chunk) plus the results — and O(chunk) alone when the
+results go to a Zarr store chunk by chunk, where an interrupted sweep resumes.
+
+Coordinates use the names and units of the command line: `diameter`, `width` (m),
+`load` (N), `slip` (1), `yaw` (rad), and the `--set` keys, so `phi_deg` and
+`theta_r_deg` are in degrees. Each variable's `units` attribute says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import shutil
+import warnings
+from pathlib import Path
+
+import jax
+import numpy as np
+import pandas as pd
+import xarray as xr
+import zarr
+from jax.experimental import multihost_utils
+
+from ._batch import (DEFAULT_CHUNK, OPERATING_INPUTS, OUTPUT_KEYS, OUTPUT_UNITS, chunk_size, collect,
+                     evaluate_range)
+from ._contact import STATUS_NAMES
+from ._evaluate import DEFAULT_YAW_DEG
+from ._io import atomic_path, replace_path
+from ._params import BOUNDS, SOIL_KEYS, Options, ParameterError, Soil, check_value, soil_preset
+
+# Numeric `--set` keys: the soil and option parameters a sweep can vary point by point.
+# (pressure, bulldozing and psi_slip_power change the compiled model: one value a sweep.)
+GRID_KEYS = SOIL_KEYS + ("theta_r_deg", "xi", "A1", "A2")
+# Keys given in degrees, and the model input (rad) each one sets.
+_DEGREES = {"phi_deg": "phi", "theta_r_deg": "theta_r"}
+INPUT_UNITS = {"diameter": "m", "width": "m", "load": "N", "slip": "1", "yaw": "rad",
+               **{k: BOUNDS[k].unit or "1" for k in GRID_KEYS}}
+STORE_CHUNK = 1 << 17         # points per chunk of a Zarr store (1 MiB a variable)
+STATUS_FILL = -1               # status of a point a partial store has not computed yet
+_PROGRESS = ".diffwheel-progress"  # completed-chunk markers inside a partial store
+
+
+def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diameter, width, load, slip,
+          yaw=math.radians(DEFAULT_YAW_DEG), store=None, chunk: int = DEFAULT_CHUNK,
+          store_chunk: int = STORE_CHUNK, on_chunk=None, **parameters) -> xr.Dataset:
+    """The model at every point of a grid; infeasible points are flagged, never raised.
+
+    Every input given is a dimension of the result, in the order diameter, width, load,
+    slip, yaw, then the parameters in `GRID_KEYS` order; one value gives a dimension of
+    length 1. Inputs not given come from `soil` and `options` and are recorded in the
+    dataset's attributes.
+
+    **Arguments:**
+
+    - `soil`: preset name or `Soil`; `options`: model readings.
+    - `diameter`, `width` (m), `load` (N), `slip`, `yaw` (rad; default 25°): a number or
+      a 1-D sequence each.
+    - `parameters`: any of `GRID_KEYS` (the `--set` keys: `phi_deg`, `theta_r_deg` in
+      degrees), a number or a 1-D sequence each.
+    - `store`: optional path of a Zarr store (`.zarr`) written chunk by chunk. It appears
+      only when complete (until then it is `.NAME.partial` beside it); calling again with
+      the same inputs after an interruption resumes, skipping the chunks already stored
+      (a partial store of other inputs or other code is started afresh).
+    - `chunk`: points per device per compiled call; memory is O(chunk). Results depend
+      on it in the last bit (XLA compiles each length differently), never on the device
+      count.
+    - `store_chunk`: most points in one chunk of the store; an interruption loses at most
+      the one being filled.
+    - `on_chunk`: optional callback `(done, total)`: once at the start (`done` > 0 when
+      resuming) and after each chunk.
+
+    **Returns:** an `xarray.Dataset` with every output of `evaluate --json` as a variable
+    (`OUTPUT_KEYS`, NaN where the point is infeasible) and `status` (0 ok, 1 the load sinks
+    the wheel past its axle, 2 the solve did not converge). With `store`, the dataset is
+    opened lazily from the store. Raises `ParameterError` naming the input if a value is
+    out of range.
+    """
+    for name, value in (("chunk", chunk), ("store_chunk", store_chunk)):
+        if not (isinstance(value, int) and value >= 1):
+            raise ParameterError(f"{name} must be a whole number >= 1, got {value!r}")
+    soil = soil_preset(soil) if isinstance(soil, str) else soil
+    coords = grid_coordinates(soil, dict(diameter=diameter, width=width, load=load, slip=slip, yaw=yaw,
+                                         **parameters))
+    shape = tuple(len(v) for v in coords.values())
+    total = math.prod(shape)
+    attrs = fixed_inputs(soil, options, coords)
+
+    def inputs(start, stop):
+        index = np.unravel_index(np.arange(start, stop), shape)
+        return {_DEGREES.get(k, k): np.deg2rad(v[i]) if k in _DEGREES else v[i]
+                for (k, v), i in zip(coords.items(), index)}
+
+    def pieces(start, stop):
+        return evaluate_range(inputs, start, stop, soil, options, chunk_size(total, chunk))
+
+    if store is not None:
+        _fill_store(Path(store), coords, attrs, pieces, (chunk, store_chunk), on_chunk)
+        return xr.open_zarr(store, chunks=None)
+    if on_chunk is not None:
+        on_chunk(0, total)
+    results = collect(pieces(0, total), total, on_chunk)
+    return _dataset(coords, {k: v.reshape(shape) for k, v in results.items()}, attrs)
+
+
+def grid_coordinates(soil: Soil, given: dict) -> dict:
+    """Validated 1-D coordinate arrays of a sweep, in dimension order (see `sweep`)."""
+    unknown = set(given) - set(OPERATING_INPUTS) - set(GRID_KEYS)
+    if unknown:
+        raise ParameterError(f"cannot sweep {sorted(unknown)[0]!r}; sweepable: "
+                             f"{', '.join(OPERATING_INPUTS + GRID_KEYS)}")
+    coords = {}
+    for key in OPERATING_INPUTS + GRID_KEYS:
+        if key not in given:
+            continue
+        values = np.atleast_1d(np.asarray(given[key], dtype=np.float64))
+        if values.ndim != 1 or values.size == 0:
+            raise ParameterError(f"{key} must be a number or a non-empty 1-D sequence, got shape {values.shape}")
+        if key == "yaw":
+            check_value("yaw_deg", values, scale=180.0 / math.pi)
+        else:
+            check_value(key, values)
+        coords[key] = values
+    if "c1" in coords or "c2" in coords:
+        # Soil checks c1 + c2 < 1; the largest pair decides it for the whole grid.
+        dataclasses.replace(soil, **{k: np.max(coords[k]) for k in ("c1", "c2") if k in coords})
+    return coords
+
+
+def fixed_inputs(soil: Soil, options: Options, coords: dict) -> dict:
+    """The `--set` keys a sweep does not vary, with their values (angles in degrees).
+
+    Values are numbers or strings (NetCDF attributes cannot be booleans).
+    """
+    values = {k: getattr(soil, k) for k in SOIL_KEYS if k != "phi_deg"}
+    values.update(phi_deg=np.degrees(soil.phi), theta_r_deg=np.degrees(options.theta_r), xi=options.xi,
+                  A1=options.A1, A2=options.A2)
+    fixed = {k: float(np.asarray(v)) for k, v in values.items() if k not in coords}
+    fixed.update(pressure=options.pressure, bulldozing=str(options.bulldozing).lower(),
+                 psi_slip_power=options.psi_slip_power, nodes=options.nodes)
+    return fixed
+
+
+def _variable_attributes(key: str) -> dict:
+    if key == "status":
+        codes = sorted(STATUS_NAMES)
+        return {"units": "1", "flag_values": np.asarray(codes, dtype=np.int32),
+                "flag_meanings": " ".join(STATUS_NAMES[c].replace(" ", "_") for c in codes)}
+    return {"units": OUTPUT_UNITS[key]}
+
+
+def _dataset_attributes(attrs: dict) -> dict:
+    from . import __version__
+
+    return {"title": "diffwheel sweep", "diffwheel_version": __version__, **attrs}
+
+
+def _coordinates(coords: dict) -> dict:
+    return {k: (k, v, {"units": INPUT_UNITS[k]}) for k, v in coords.items()}
+
+
+def _dataset(coords: dict, results: dict, attrs: dict) -> xr.Dataset:
+    dims = tuple(coords)
+    data = {k: (dims, v, _variable_attributes(k)) for k, v in results.items()}
+    return xr.Dataset(data, coords=_coordinates(coords), attrs=_dataset_attributes(attrs))
+
+
+# --- writers -----------------------------------------------------------------------------
+
+def write_netcdf(ds: xr.Dataset, path: str | Path) -> None:
+    """Write a sweep to NetCDF-4 atomically."""
+    if jax.process_index() == 0:
+        with atomic_path(path) as tmp:
+            ds.to_netcdf(tmp, engine="netcdf4")
+
+
+def write_csv(ds: xr.Dataset, path: str | Path, rows: int = 1 << 16) -> None:
+    """Write a sweep as CSV atomically, one row per point (C order over the grid).
+
+    Columns: the coordinates in dimension order, every output, then status. Floats are
+    written in their shortest exact form, NaN as `nan`. Memory is O(rows).
+    """
+    if jax.process_index() != 0:
+        return
+    dims, shape = ds.status.dims, ds.status.shape
+    outputs = list(OUTPUT_KEYS) + ["status"]
+    flat = {k: ds[k].values.reshape(-1) for k in outputs}
+    total = math.prod(shape)
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        for start in range(0, total, rows):
+            stop = min(start + rows, total)
+            index = np.unravel_index(np.arange(start, stop), shape)
+            frame = {d: ds[d].values[i] for d, i in zip(dims, index)}
+            frame.update({k: flat[k][start:stop] for k in outputs})
+            pd.DataFrame(frame).to_csv(f, header=start == 0, index=False, na_rep="nan")
+
+
+# --- resumable Zarr stores ----------------------------------------------------------------
+
+def store_chunks(shape: tuple, chunk: int) -> tuple:
+    """Chunk shape of a store: trailing axes whole, one axis split, leading axes 1.
+
+    Such a chunk is a contiguous range of point numbers (C order) of at most `chunk`
+    points, so every store chunk is written once, whole, by the chunk loop.
+    """
+    block = [1] * len(shape)
+    size = 1
+    for axis in reversed(range(len(shape))):
+        if size * shape[axis] > chunk:
+            block[axis] = max(1, chunk // size)
+            break
+        block[axis] = shape[axis]
+        size *= shape[axis]
+    return tuple(block)
+
+
+def _regions(shape: tuple, block: tuple):
+    """(start, stop, region) of every store chunk, in point order."""
+    grid = [-(-n // b) for n, b in zip(shape, block)]
+    for index in np.ndindex(*grid):
+        region = tuple(slice(i * b, min((i + 1) * b, n)) for i, b, n in zip(index, block, shape))
+        start = int(np.ravel_multi_index([s.start for s in region], shape))
+        yield start, start + math.prod(s.stop - s.start for s in region), region
+
+
+def _create_store(path: Path, coords: dict, attrs: dict, block: tuple) -> None:
+    """An empty store: coordinates, attributes, and the outputs without data."""
+    xr.Dataset(coords=_coordinates(coords), attrs=_dataset_attributes(attrs)).to_zarr(
+        path, mode="w", consolidated=False)
+    group = zarr.open_group(path, mode="r+")
+    shape = tuple(len(v) for v in coords.values())
+    for key in list(OUTPUT_KEYS) + ["status"]:
+        status = key == "status"
+        attributes = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in _variable_attributes(key).items()}
+        group.create_array(key, shape=shape, chunks=block, dtype=np.int32 if status else np.float64,
+                           fill_value=STATUS_FILL if status else np.nan, dimension_names=tuple(coords),
+                           attributes=attributes)
+
+
+def _fill_store(path: Path, coords: dict, attrs: dict, pieces, chunks: tuple, on_chunk) -> None:
+    """Evaluate the store chunks `path` lacks into `.NAME.partial`, then move it onto `path`.
+
+    `pieces(start, stop)` yields the outputs of points start..stop-1 piece by piece;
+    `chunks` is `(chunk, store_chunk)` of `sweep`.
+
+    A chunk counts as stored once every variable's part of it is written and its marker
+    file exists, so an interruption anywhere loses at most the chunks in flight. A partial
+    store of different inputs, or made by other code, is discarded.
+    """
+    writer = jax.process_index() == 0
+    partial = path.with_name(f".{path.name}.partial")
+    markers = partial / _PROGRESS
+    shape = tuple(len(v) for v in coords.values())
+    block = store_chunks(shape, chunks[1])
+    spec = json.dumps({"coords": {k: v.tolist() for k, v in coords.items()}, "attrs": _dataset_attributes(attrs),
+                       "chunks": chunks, "code": _code_fingerprint()}, sort_keys=True)
+    spec_file = markers / "spec.json"
+    if writer and not (spec_file.is_file() and spec_file.read_text() == spec):
+        shutil.rmtree(partial, ignore_errors=True)
+        _create_store(partial, coords, attrs, block)
+        markers.mkdir()
+        spec_file.write_text(spec)  # last: the store is ready to resume
+    regions = list(_regions(shape, block))
+    done = np.array([writer and (markers / f"{k}.done").exists() for k in range(len(regions))])
+    # Every process must run the same chunks: process 0's markers decide.
+    done = multihost_utils.broadcast_one_to_all(done)
+    total = math.prod(shape)
+    finished = sum(stop - start for (start, stop, _), d in zip(regions, done) if d)
+    if on_chunk is not None:
+        on_chunk(finished, total)
+    arrays = zarr.open_group(partial, mode="r+") if writer else None
+    todo = [k for k in range(len(regions)) if not done[k]]
+    for run in _runs(todo):
+        queue = iter(run)
+        k = next(queue)
+        pending = []  # outputs not yet stored, from point regions[k][0] on
+        for start, stop, out in pieces(regions[run[0]][0], regions[run[-1]][1]):
+            pending.append(out)
+            while k is not None and regions[k][1] <= stop:
+                first, last, region = regions[k]
+                joined = {v: np.concatenate([p[v] for p in pending]) for v in out}
+                if writer:
+                    for name, values in joined.items():
+                        arrays[name][region] = values[:last - first].reshape([s.stop - s.start for s in region])
+                    (markers / f"{k}.done").touch()
+                pending = [{v: a[last - first:] for v, a in joined.items()}]
+                k = next(queue, None)
+            finished += stop - start
+            if on_chunk is not None:
+                on_chunk(finished, total)
+    if writer:
+        with warnings.catch_warnings():
+            # xarray opens a store fastest from consolidated metadata; zarr warns that v3 has
+            # no spec for it yet, and that the markers are no part of the hierarchy.
+            warnings.filterwarnings("ignore", message="Consolidated metadata", category=UserWarning)
+            warnings.filterwarnings("ignore", message="Object at", category=UserWarning)
+            zarr.consolidate_metadata(partial)
+        replace_path(partial, path)
+        shutil.rmtree(path / _PROGRESS)
+    multihost_utils.sync_global_devices("diffwheel sweep store complete")
+
+
+def _code_fingerprint() -> str:
+    """Hash of the package's source and the JAX version: results computed by other code
+    (even in the last bit) are not mixed into a store."""
+    digest = hashlib.sha256(jax.__version__.encode())
+    for source in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(source.read_bytes())
+    return digest.hexdigest()
+
+
+def _runs(indices: list) -> list:
+    """Split sorted integers into runs of consecutive ones."""
+    runs = []
+    for k in indices:
+        if runs and runs[-1][-1] == k - 1:
+            runs[-1].append(k)
+        else:
+            runs.append([k])
+    return runs

@@ -1,0 +1,187 @@
+"""Sweeps: values against the SciPy reference, the dataset's layout, infeasible points,
+the file formats, resuming a Zarr store, the command line, and device-count invariance.
+
+Every sweep here runs with `chunk=8` (8 points per compiled call), so that one compiled
+function serves the whole file.
+"""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+import diffwheel as dw
+from diffwheel.cli import main
+from conftest import INPUTS, OUTPUTS, TABLE1, reference_outputs
+
+CHUNK = 8
+# 2 x 2 x 3 x 1 x 1 x 2 = 24 points; the 1e5 N load sinks every wheel.
+GRID = dict(diameter=[0.25, 0.35], width=[0.12, 0.18], load=[30.0, 1e5, 60.0], slip=0.2, phi_deg=[28.0, 34.0])
+SWEEP_NAME = {"shear": "steering_moment_shear", "longitudinal": "steering_moment_longitudinal",
+              "lateral_bulldozing": "steering_moment_lateral_bulldozing",
+              "lateral_friction": "steering_moment_lateral_friction"}
+# 200 points, for comparisons that need many (same compiled shape as GRID).
+WIDE = dict(diameter=[0.2, 0.25, 0.3, 0.35, 0.4], width=[0.1, 0.13, 0.16, 0.2], load=[20.0, 45.0, 80.0, 1e5, 150.0],
+            slip=[0.1, 0.5])
+CLI = ["sweep", "--diameter", "0.25:0.35:3", "--width", "0.15", "--load", "40:1e5:2", "--slip", "0.1:0.3:2",
+       "--chunk", str(CHUNK)]
+
+
+@pytest.fixture(scope="module")
+def grid():
+    return dw.sweep(chunk=CHUNK, **GRID)
+
+
+def test_layout_and_units(grid):
+    assert grid.status.dims == ("diameter", "width", "load", "slip", "yaw", "phi_deg")
+    assert grid.status.shape == (2, 2, 3, 1, 1, 2)
+    np.testing.assert_array_equal(grid["load"].values, GRID["load"])
+    assert grid.yaw.item() == pytest.approx(np.radians(25.0))
+    assert set(grid.data_vars) == set(dw._batch.OUTPUT_KEYS) | {"status"}
+    units = {k: grid[k].attrs["units"] for k in grid.variables}
+    assert units["diameter"] == "m" and units["load"] == "N" and units["yaw"] == "rad"
+    assert units["phi_deg"] == "deg" and units["torque"] == "N m" and units["chi"] == "1"
+    assert grid.attrs["kc"] == 779.13 and grid.attrs["pressure"] == "bekker" and "phi_deg" not in grid.attrs
+
+
+def test_infeasible_points_are_flagged_and_nan(grid):
+    sinks = grid.sel(load=1e5)
+    assert (sinks.status == dw.SINKS_PAST_AXLE).all()
+    carried = grid.drop_sel(load=1e5)
+    assert (carried.status == dw.OK).all()
+    for key in dw._batch.OUTPUT_KEYS:
+        assert np.isnan(sinks[key]).all(), key
+        assert np.isfinite(carried[key]).all(), key
+
+
+@pytest.mark.parametrize("D,B,W,phi_deg", [(0.25, 0.18, 30.0, 28.0), (0.35, 0.12, 60.0, 34.0)])
+def test_values_match_reference(grid, D, B, W, phi_deg):
+    row = np.array([dict(TABLE1, diameter=D, width=B, load=W, slip=0.2, phi=np.radians(phi_deg))[k] for k in INPUTS])
+    want = dict(zip(OUTPUTS, reference_outputs(row)))
+    point = grid.sel(diameter=D, width=B, load=W, phi_deg=phi_deg).squeeze()
+    for key, value in want.items():
+        assert float(point[SWEEP_NAME.get(key, key)]) == pytest.approx(value, rel=1e-8, abs=1e-10 * abs(W * D)), key
+
+
+def test_netcdf_round_trip(grid, tmp_path):
+    dw.write_netcdf(grid, tmp_path / "g.nc")
+    with xr.open_dataset(tmp_path / "g.nc") as back:
+        assert back.identical(grid)
+    assert os.listdir(tmp_path) == ["g.nc"]
+
+
+def test_zarr_resumes_after_an_interrupt(grid, tmp_path):
+    store = tmp_path / "g.zarr"
+    calls = []
+
+    def interrupt(done, total):
+        calls.append(done)
+        if len(calls) == 2:          # the start, then one chunk of 8 points
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        dw.sweep(chunk=CHUNK, store=store, store_chunk=CHUNK, on_chunk=interrupt, **GRID)
+    assert not store.exists() and (tmp_path / ".g.zarr.partial").is_dir()
+    # Store chunks hold 6 points (phi_deg x yaw x slip x load x 1 width): the first one is
+    # stored, the second was in flight, and computing resumes at point 6.
+    assert dw._sweep.store_chunks(grid.status.shape, CHUNK) == (1, 1, 3, 1, 1, 2)
+    resumed = []
+    out = dw.sweep(chunk=CHUNK, store=store, store_chunk=CHUNK, on_chunk=lambda done, _: resumed.append(done),
+                   **GRID)
+    assert resumed[0] == 6 and resumed[-1] == 24
+    assert out.load().identical(grid)
+    assert sorted(os.listdir(tmp_path)) == ["g.zarr"]
+    assert ".diffwheel-progress" not in os.listdir(store)
+
+
+def test_cli_csv_columns_and_values(tmp_path, capsys):
+    path = tmp_path / "s.csv"
+    assert main(CLI + ["--out", str(path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["points"] == 12 and summary["infeasible"] == 6 and summary["devices"] == 1
+    assert set(summary) == {"points", "seconds", "points_per_second", "devices", "infeasible"}
+    table = pd.read_csv(path)
+    assert list(table.columns) == (["diameter", "width", "load", "slip", "yaw"] + list(dw._batch.OUTPUT_KEYS)
+                                   + ["status"])
+    assert len(table) == 12
+    ok = table[table.status == 0]
+    row = ok.iloc[-1]
+    ref_row = np.array([dict(TABLE1, **{k: row[k] for k in ("diameter", "width", "load", "slip", "yaw")})[k]
+                        for k in INPUTS])
+    want = dict(zip(OUTPUTS, reference_outputs(ref_row)))
+    assert row["chi"] == pytest.approx(want["chi"], rel=1e-8)
+    assert row["yaw"] == pytest.approx(np.radians(25.0))
+    assert table[table.status != 0]["load"].eq(1e5).all() and table[table.status != 0].chi.isna().all()
+
+
+def test_cli_zarr_and_netcdf_agree(tmp_path, capsys):
+    for name in ("s.zarr", "s.nc"):
+        assert main(CLI + ["--out", str(tmp_path / name)]) == 0
+        assert "wrote" in capsys.readouterr().out
+    with xr.open_zarr(tmp_path / "s.zarr") as z, xr.open_dataset(tmp_path / "s.nc") as n:
+        assert z.load().identical(n.load())
+
+
+@pytest.mark.parametrize("flag,value,needle", [
+    ("--diameter", "0.3:0.2:x", "--diameter"), ("--slip", "0.1:0.5:0", "--slip"), ("--load", "1:2:1.5", "--load"),
+    ("--width", "-0.1", "width"), ("--width", "0.1:0.2", "--width"), ("--set", "phi_deg=10:95:3", "phi_deg"),
+    ("--set", "pressure=bekker:paper:2", "pressure"), ("--out", "s.txt", "--out"), ("--yaw", "0:30:4", "yaw"),
+    ("--chunk", "0", "chunk"),
+])
+def test_cli_bad_range_exits_2_with_one_line(capsys, flag, value, needle):
+    args = ["sweep", "--diameter", "0.3", "--width", "0.15", "--load", "49", "--slip", "0.3", "--out", "s.nc"]
+    assert main(args + [flag, value]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err and "Traceback" not in err
+
+
+_TWO_DEVICES = """
+import sys, jax, diffwheel as dw
+sys.path.insert(0, {tests!r})
+import test_sweep
+assert jax.device_count() == 2, jax.devices()
+dw.write_netcdf(dw.sweep(chunk=test_sweep.CHUNK, **test_sweep.WIDE), {out!r})
+"""
+
+
+def test_results_do_not_depend_on_the_device_count(tmp_path):
+    one = dw.sweep(chunk=CHUNK, **WIDE)
+    out = tmp_path / "two.nc"
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    code = _TWO_DEVICES.format(tests=os.path.dirname(__file__), out=str(out))
+    subprocess.run([sys.executable, "-c", code], env=env, check=True)
+    with xr.open_dataset(out) as two:
+        assert (one.status != 0).sum() > 0 and (one.status == 0).sum() > 100
+        for key in one.data_vars:
+            np.testing.assert_array_equal(two[key].values, one[key].values, err_msg=key)
+
+
+_PROCESS = """
+import sys, jax
+jax.config.update("jax_cpu_collectives_implementation", "gloo")
+jax.distributed.initialize(coordinator_address={address!r}, num_processes=2, process_id=int(sys.argv[1]))
+sys.path.insert(0, {tests!r})
+import diffwheel as dw, test_sweep
+assert jax.device_count() == 2 and jax.local_device_count() == 1
+dw.sweep(chunk=test_sweep.CHUNK, store={store!r}, store_chunk=test_sweep.CHUNK, **test_sweep.GRID)
+"""
+
+
+def test_two_processes_share_a_sweep(grid, tmp_path):
+    # Two processes of one device each stand in for two hosts under jax.distributed.
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    store = tmp_path / "g.zarr"
+    code = _PROCESS.format(address=f"localhost:{port}", tests=os.path.dirname(__file__), store=str(store))
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=1")
+    processes = [subprocess.Popen([sys.executable, "-c", code, str(i)], env=env) for i in (0, 1)]
+    assert [p.wait(timeout=300) for p in processes] == [0, 0]
+    with xr.open_zarr(store) as z:
+        assert z.load().identical(grid)
