@@ -13,7 +13,8 @@ writes benchmarks/results.json (atomically) and prints it. Measured:
   (10^5 with --quick), including start-up, compilation and writing;
 - the same work per point by the SciPy baseline `tests/reference.py` (adaptive QUADPACK
   quad at epsrel 1e-13 and brentq per point), and the ratios;
-- where the time goes: the cost of each stage of the model, per point.
+- where the time goes: the cost of each stage of the model, per point;
+- one 16-start design optimisation, after compilation.
 
 Every core is used: unless XLA_FLAGS is set, the host platform is split into one JAX
 device per core.
@@ -50,7 +51,7 @@ import reference  # noqa: E402
 
 TARGETS = {"full_chi_points_per_second": 100_000, "rolling_points_per_second": 250_000,
            "gradient_over_forward": 3.0, "compile_seconds": 10.0, "sweep_peak_rss_gb": 2.0,
-           "speedup_over_scipy": 5_000}
+           "speedup_over_scipy": 5_000, "optimisation_seconds": 10.0}
 # The random points: the paper's soil, wheels and loads around its operating points.
 RANGES = dict(diameter=(0.2, 0.4), width=(0.1, 0.2), load=(20.0, 80.0), slip=(0.05, 0.6))
 YAW = np.radians(25.0)
@@ -192,6 +193,20 @@ def sweep_subprocess(sizes: tuple) -> dict:
             "end_to_end_points_per_second": summary["points"] / seconds, "peak_rss_gb": rss / 1e9}
 
 
+def optimisation_seconds(starts: int = 16) -> dict:
+    """Wall time of one 16-start design optimisation (torque-limited χ, the paper's soil):
+    the first call (compilation included) and the best of three after it."""
+    import optim
+
+    problem = optim.DesignProblem(32.7, (0.2, 0.4), (0.1, 0.2), (0.05, 0.6), max_torque=1.5)
+    start = time.perf_counter()
+    result = optim.optimise(problem, starts=starts)
+    first = time.perf_counter() - start
+    steady = best_time(lambda: optim.optimise(problem, starts=starts))
+    return {"starts": starts, "first_call_seconds": first, "seconds_after_compilation": steady,
+            "converged": result.converged, "iterations": result.iterations}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes (a 10^5-point sweep)")
@@ -217,6 +232,7 @@ def main(argv=None) -> int:
         "sweep": sweep,
         "scipy": scipy_baseline(20 if args.quick else 200),
         "stages": stage_costs(4096 if args.quick else 16384, soil, options),
+        "optimisation": optimisation_seconds(),
     }
     results["machine"]["load_average_1min_at_end"] = os.getloadavg()[0]
     scipy = results["scipy"]
@@ -229,10 +245,12 @@ def main(argv=None) -> int:
                 "rolling_points_per_second": results["rolling_points_per_second"],
                 "gradient_over_forward": results["gradient"]["gradient_over_forward"],
                 "compile_seconds": results["compile_seconds"], "sweep_peak_rss_gb": sweep["peak_rss_gb"],
-                "speedup_over_scipy": results["speedup_over_scipy"]["sweep_end_to_end"]}
+                "speedup_over_scipy": results["speedup_over_scipy"]["sweep_end_to_end"],
+                "optimisation_seconds": results["optimisation"]["seconds_after_compilation"]}
     results["targets"] = {k: {"target": TARGETS[k], "measured": v,
                               "met": v <= TARGETS[k] if k in ("gradient_over_forward", "compile_seconds",
-                                                                "sweep_peak_rss_gb") else v >= TARGETS[k]}
+                                                                "sweep_peak_rss_gb", "optimisation_seconds")
+                              else v >= TARGETS[k]}
                           for k, v in measured.items()}
     text = json.dumps(results, indent=2)
     write_text(args.out, text + "\n")

@@ -30,8 +30,12 @@ STATUS_NAMES = {OK: "ok", SINKS_PAST_AXLE: "sinks past axle", NOT_CONVERGED: "no
 _AXLE = 0.5 * np.pi            # θf at which the wheel has sunk to its axle
 _LOG_AXLE = float(np.log(_AXLE))
 _LOG_MIN = float(np.log(1e-6))
-_TOLERANCE = 1e-13             # on |ln W(θf) − ln W|
+# On |ln W(θf) − ln W| before the last Newton step: that step is taken without another
+# evaluation (the other integrals follow it to first order), and leaves an error of
+# order tolerance², ~1e-14.
+_TOLERANCE = 1e-7
 _MAX_ITERATIONS = 40
+_COARSE_STEPS, _COARSE_NODES = 2, 8
 
 
 def max_stress_angle(theta_f, slip, soil: Soil):
@@ -59,9 +63,10 @@ def rim_nodes(theta_f, theta_m, theta_r, nodes: int):
     return theta, weight
 
 
-def rim_radial_stress(cos_theta, theta_f, wheel: Wheel, soil: Soil, options: Options):
-    """Radial stress at the `rim_nodes` from the cosines of those nodes, Pa."""
-    half = bekker_stress(cos_theta[: options.nodes] - jnp.cos(theta_f), pressure_modulus(wheel, soil, options), soil.n)
+def rim_radial_stress(cos_front, theta_f, wheel: Wheel, soil: Soil, options: Options):
+    """Radial stress at the `rim_nodes` (front then rear) from the cosines of the front
+    nodes, which are the equivalent angles θe of both regions, Pa."""
+    half = bekker_stress(cos_front - jnp.cos(theta_f), pressure_modulus(wheel, soil, options), soil.n)
     return jnp.concatenate([half, half])
 
 
@@ -77,19 +82,22 @@ def rim_stresses(theta, theta_f, wheel: Wheel, soil: Soil, slip, options: Option
     return sigma, shear_stress(sigma, j, soil.c, soil.phi, soil.K)
 
 
-def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options):
+def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nodes: int | None = None):
     """The three rim integrals of the rolling wheel (Eqs. 8–10), for scalar inputs.
 
     - vertical: W = r·B ∫ (σ cos θ + τ sin θ) dθ, N
     - horizontal: r·B ∫ (τ cos θ − σ sin θ) dθ (drawbar pull before bulldozing), N
     - torque: T = r²·B ∫ τ dθ, N·m
 
+    `nodes` overrides `options.nodes` (the solve's first steps use a coarser rule).
+
     **Returns:** `(vertical, horizontal, torque)`.
     """
+    nodes = options.nodes if nodes is None else nodes
     theta_m = max_stress_angle(theta_f, slip, soil)
-    theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, options.nodes)
+    theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, nodes)
     cos, sin = jnp.cos(theta), jnp.sin(theta)
-    sigma = rim_radial_stress(cos, theta_f, wheel, soil, options)
+    sigma = rim_radial_stress(cos[:nodes], theta_f, wheel, soil, options)
     tau = shear_stress(sigma, rolling_shear_displacement(theta, theta_f, slip, wheel.radius), soil.c, soil.phi, soil.K)
     rb = wheel.radius * wheel.width
     vertical = rb * jnp.sum(weight * (sigma * cos + tau * sin))
@@ -126,14 +134,15 @@ def _solve_rolling(wheel, soil, load, slip, options):
     """Safeguarded Newton on g(x) = ln W(e^x) − ln W, x = ln θf.
 
     W(θf) is close to a power law, so g is nearly linear in x and Newton from Bekker's
-    sinkage needs 3–4 steps over the whole parameter range. Returns (θf, g, horizontal,
-    torque), the last two being the other rim integrals at the solution.
+    sinkage needs 3–4 evaluations over the whole parameter range. Returns (θf, g,
+    horizontal, torque): g at the last evaluation, and the other rim integrals at the
+    solution.
     """
-    def evaluate(x):
+    def evaluate(x, nodes=None):
         theta_f = jnp.exp(x)
-        (vertical, horizontal, torque), (slope, _, _) = jax.jvp(
-            lambda tf: rim_integrals(tf, wheel, soil, slip, options), (theta_f,), (jnp.ones_like(theta_f),))
-        return jnp.log(vertical) - jnp.log(load), theta_f * slope / vertical, horizontal, torque
+        integrals, slopes = jax.jvp(lambda tf: rim_integrals(tf, wheel, soil, slip, options, nodes),
+                                    (theta_f,), (jnp.ones_like(theta_f),))
+        return jnp.log(integrals[0]) - jnp.log(load), theta_f * slopes[0] / integrals[0], integrals[1:], slopes[1:]
 
     def step(x, g, dg, lo, hi):
         newton = x - g / dg
@@ -154,16 +163,28 @@ def _solve_rolling(wheel, soil, load, slip, options):
     def body(state):
         x, g, dg, lo, hi, _, _, k = state
         x = step(x, g, dg, lo, hi)
-        g, dg, horizontal, torque = evaluate(x)
+        g, dg, others, slopes = evaluate(x)
         lo, hi = bracket(x, g, lo, hi)
-        return x, g, dg, lo, hi, horizontal, torque, k + 1
+        return x, g, dg, lo, hi, others, slopes, k + 1
 
-    x0 = jnp.clip(jnp.log(bekker_entry_angle(wheel, soil, load, options)), _LOG_MIN, _LOG_AXLE)
-    g0, dg0, horizontal0, torque0 = evaluate(x0)
+    # The first steps, from Bekker's sinkage, on a coarse rule: they only need to bring
+    # the iterate close to the root (~1e-5), which halves their cost.
+    x = jnp.clip(jnp.log(bekker_entry_angle(wheel, soil, load, options)), _LOG_MIN, _LOG_AXLE)
+    lo, hi = jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE)
+    for _ in range(_COARSE_STEPS):
+        g, dg, *_ = evaluate(x, _COARSE_NODES)
+        lo, hi = bracket(x, g, lo, hi)
+        x = step(x, g, dg, lo, hi)
+    x0 = x
+    g0, dg0, others0, slopes0 = evaluate(x0)
     lo, hi = bracket(x0, g0, jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE))
-    x, g, _, _, _, horizontal, torque, _ = jax.lax.while_loop(
-        unfinished, body, (x0, g0, dg0, lo, hi, horizontal0, torque0, 0))
-    return jnp.exp(x), g, horizontal, torque
+    x, g, dg, _, _, (horizontal, torque), (dh, dt), _ = jax.lax.while_loop(
+        unfinished, body, (x0, g0, dg0, lo, hi, others0, slopes0, 0))
+    # The last Newton step, unevaluated; the other integrals follow it to first order.
+    theta_f = jnp.exp(x)
+    converged = jnp.abs(g) <= _TOLERANCE
+    solved = jnp.where(converged, jnp.exp(x - g / dg), theta_f)
+    return solved, g, horizontal + dh * (solved - theta_f), torque + dt * (solved - theta_f)
 
 
 @_solve_rolling.defjvp
@@ -191,7 +212,8 @@ class Contact(eqx.Module):
     - `theta_r`: exit angle θr, rad.
     - `sinkage`: h = r(1 − cos θf), m.
     - `rear_sinkage`: h1 = r(1 − cos θr), m.
-    - `residual`: ln W(θf) − ln W, the relative load-balance residual at the solution.
+    - `residual`: ln W − ln W_load at the last evaluated iterate, before the final Newton
+      step; the residual at `theta_f` is of order `residual`², below 1e-13.
     - `status`: 0 ok, 1 the load sinks the wheel past its axle, 2 not converged.
     """
 
@@ -211,7 +233,7 @@ def solve_rolling(wheel: Wheel, soil: Soil, load, slip, options: Options = Optio
     """
     theta_f, g, horizontal, torque = _solve_rolling(wheel, soil, load, slip, options)
     theta_r = options.theta_r
-    converged = jnp.abs(g) <= _TOLERANCE * 10
+    converged = jnp.abs(g) <= _TOLERANCE
     sinks = (theta_f >= _AXLE * (1 - 1e-12)) & (g < 0)
     status = jnp.where(converged, OK, jnp.where(sinks, SINKS_PAST_AXLE, NOT_CONVERGED))
     r = wheel.radius

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 
 from ._contact import NOT_CONVERGED, SINKS_PAST_AXLE, Contact, solve_rolling
 from ._params import Options, Soil, Wheel, ensure_in_range

@@ -95,7 +95,7 @@ def sensitivity_report(table: dict, out, heading: str, extra: str = "") -> None:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    lines = [f"# Sensitivity report", "", heading, "",
+    lines = ["# Sensitivity report", "", heading, "",
              "Elasticity e = (x/|y|)·∂y/∂x: the % change of the output per % change of the input "
              "(the sign is the sign of ∂y/∂x, also where the output is negative). Gradients are per unit "
              "of the input (φ and β per degree).", ""]

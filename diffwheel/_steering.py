@@ -59,7 +59,7 @@ def rim_shear_moment(state: Contact, wheel: Wheel, soil: Soil, yaw, options: Opt
     """
     r = wheel.radius
     theta, w_theta = rim_nodes(state.theta_f, state.theta_m, state.theta_r, options.nodes)
-    sigma = rim_radial_stress(jnp.cos(theta), state.theta_f, wheel, soil, options)
+    sigma = rim_radial_stress(jnp.cos(theta[: options.nodes]), state.theta_f, wheel, soil, options)
     u, w_y = clustered_rule(Y_NODES)
     y = 0.5 * wheel.width * u
     lever = jnp.sqrt(y**2 + (r * jnp.sin(theta))[:, None] ** 2)

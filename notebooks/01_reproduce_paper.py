@@ -14,7 +14,6 @@ import os
 import tempfile
 from pathlib import Path
 
-import numpy as np
 
 import diffwheel as dw
 from diffwheel import _reproduce

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import diffwheel as dw
-from conftest import (INPUTS, OUTPUTS, TABLE1, central_differences, model_batch, model_jacobian_batch,
+from conftest import (INPUTS, OUTPUTS, central_differences, model_batch, model_jacobian_batch,
                       options, output_scale, input_scale, random_points, reference_outputs)
 
 STEER = [OUTPUTS.index(k) for k in ("shear", "longitudinal", "lateral_bulldozing", "lateral_friction",
