@@ -30,12 +30,12 @@ STATUS_NAMES = {OK: "ok", SINKS_PAST_AXLE: "sinks past axle", NOT_CONVERGED: "no
 _AXLE = 0.5 * np.pi            # θf at which the wheel has sunk to its axle
 _LOG_AXLE = float(np.log(_AXLE))
 _LOG_MIN = float(np.log(1e-6))
-# On |ln W(θf) − ln W| before the last Newton step: that step is taken without another
+# On |ln W(θf) − ln W| before the last step: that step is taken without another
 # evaluation (the other integrals follow it to first order), and leaves an error of
-# order tolerance², ~1e-14.
-_TOLERANCE = 1e-7
+# order tolerance^1.6, below 1e-12.
+_TOLERANCE = 1e-8
 _MAX_ITERATIONS = 40
-_COARSE_STEPS, _COARSE_NODES = 2, 8
+_COARSE_STEPS, _COARSE_NODES = 3, 8
 
 
 def max_stress_angle(theta_f, slip, soil: Soil):
@@ -131,18 +131,21 @@ def bekker_entry_angle(wheel: Wheel, soil: Soil, load, options: Options = Option
 
 @jax.custom_jvp
 def _solve_rolling(wheel, soil, load, slip, options):
-    """Safeguarded Newton on g(x) = ln W(e^x) − ln W, x = ln θf.
+    """Safeguarded secant iteration on g(x) = ln W(e^x) − ln W, x = ln θf.
 
-    W(θf) is close to a power law, so g is nearly linear in x and Newton from Bekker's
-    sinkage needs 3–4 evaluations over the whole parameter range. Returns (θf, g,
-    horizontal, torque): g at the last evaluation, and the other rim integrals at the
-    solution.
+    W(θf) is close to the power law of Bekker's rigid wheel, W ∝ θf^(2n+1), so g is
+    nearly linear in x with slope 2n + 1: that slope takes the first step from Bekker's
+    sinkage, and secants through the last two iterates take the next ones. Each step
+    needs only the value of the rim integrals (a slope by forward mode would cost ~3
+    values). Steps leaving the bracket of the root fall back to bisection. The first
+    steps use a coarse rule; they only need to bring the iterate near the root.
+
+    Returns (θf, g, horizontal, torque): g at the last evaluation, and the other rim
+    integrals at the solution.
     """
     def evaluate(x, nodes=None):
-        theta_f = jnp.exp(x)
-        integrals, slopes = jax.jvp(lambda tf: rim_integrals(tf, wheel, soil, slip, options, nodes),
-                                    (theta_f,), (jnp.ones_like(theta_f),))
-        return jnp.log(integrals[0]) - jnp.log(load), theta_f * slopes[0] / integrals[0], integrals[1:], slopes[1:]
+        vertical, horizontal, torque = rim_integrals(jnp.exp(x), wheel, soil, slip, options, nodes)
+        return jnp.log(vertical) - jnp.log(load), jnp.stack([horizontal, torque])
 
     def step(x, g, dg, lo, hi):
         newton = x - g / dg
@@ -155,35 +158,47 @@ def _solve_rolling(wheel, soil, load, slip, options):
     def bracket(x, g, lo, hi):
         return jnp.where(g < 0, x, lo), jnp.where(g > 0, x, hi)
 
+    def secant(x_old, g_old, x, g, fallback):
+        slope = (g - g_old) / (x - x_old)
+        return jnp.where(jnp.isfinite(slope) & (slope > 0), slope, fallback)
+
+    power_law_slope = 2.0 * soil.n + 1.0
+    x = jnp.clip(jnp.log(bekker_entry_angle(wheel, soil, load, options)), _LOG_MIN, _LOG_AXLE)
+    lo, hi = jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE)
+    g, _ = evaluate(x, _COARSE_NODES)
+    lo, hi = bracket(x, g, lo, hi)
+    slope = power_law_slope
+    for _ in range(_COARSE_STEPS):
+        x_new = step(x, g, slope, lo, hi)
+        g_new, _ = evaluate(x_new, _COARSE_NODES)
+        lo, hi = bracket(x_new, g_new, lo, hi)
+        slope = secant(x, g, x_new, g_new, slope)
+        x, g = x_new, g_new
+
     def unfinished(state):
         x, g, *_, k = state
         sinks = (x >= _LOG_AXLE) & (g < 0)
-        return (jnp.abs(g) > _TOLERANCE) & ~sinks & (k < _MAX_ITERATIONS)
+        # At least two fine evaluations: the last step needs the secant slopes of the
+        # other integrals.
+        return ((jnp.abs(g) > _TOLERANCE) & ~sinks & (k < _MAX_ITERATIONS)) | (k < 1)
 
     def body(state):
-        x, g, dg, lo, hi, _, _, k = state
-        x = step(x, g, dg, lo, hi)
-        g, dg, others, slopes = evaluate(x)
-        lo, hi = bracket(x, g, lo, hi)
-        return x, g, dg, lo, hi, others, slopes, k + 1
+        x, g, slope, lo, hi, others, _, k = state
+        x_new = step(x, g, slope, lo, hi)
+        g_new, others_new = evaluate(x_new)
+        lo, hi = bracket(x_new, g_new, lo, hi)
+        d_theta = jnp.exp(x_new) - jnp.exp(x)
+        slopes = jnp.where(d_theta != 0, (others_new - others) / d_theta, 0.0)
+        return x_new, g_new, secant(x, g, x_new, g_new, slope), lo, hi, others_new, slopes, k + 1
 
-    # The first steps, from Bekker's sinkage, on a coarse rule: they only need to bring
-    # the iterate close to the root (~1e-5), which halves their cost.
-    x = jnp.clip(jnp.log(bekker_entry_angle(wheel, soil, load, options)), _LOG_MIN, _LOG_AXLE)
-    lo, hi = jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE)
-    for _ in range(_COARSE_STEPS):
-        g, dg, *_ = evaluate(x, _COARSE_NODES)
-        lo, hi = bracket(x, g, lo, hi)
-        x = step(x, g, dg, lo, hi)
-    x0 = x
-    g0, dg0, others0, slopes0 = evaluate(x0)
-    lo, hi = bracket(x0, g0, jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE))
-    x, g, dg, _, _, (horizontal, torque), (dh, dt), _ = jax.lax.while_loop(
-        unfinished, body, (x0, g0, dg0, lo, hi, others0, slopes0, 0))
-    # The last Newton step, unevaluated; the other integrals follow it to first order.
+    g, others = evaluate(x)
+    lo, hi = bracket(x, g, jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE))
+    x, g, slope, _, _, (horizontal, torque), (dh, dt), _ = jax.lax.while_loop(
+        unfinished, body, (x, g, slope, lo, hi, others, jnp.zeros(2), 0))
+    # The last step, unevaluated; the other integrals follow it to first order.
     theta_f = jnp.exp(x)
     converged = jnp.abs(g) <= _TOLERANCE
-    solved = jnp.where(converged, jnp.exp(x - g / dg), theta_f)
+    solved = jnp.where(converged, jnp.exp(x - g / slope), theta_f)
     return solved, g, horizontal + dh * (solved - theta_f), torque + dt * (solved - theta_f)
 
 
