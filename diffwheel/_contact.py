@@ -1,6 +1,6 @@
 """The contact state of a rolling wheel: the entry-angle solve of the load balance (Eq. 8).
 
-θf is found by a safeguarded Newton iteration and differentiated by the implicit-function
+θf is found by a safeguarded secant iteration and differentiated by the implicit-function
 theorem: for F(θf, p) = 0, dθf = −(∂F/∂p · dp) / (∂F/∂θf). Derivatives never pass
 through the iterations, so they cost one extra linearisation of F whatever the
 iteration count.
@@ -120,7 +120,7 @@ def bekker_entry_angle(wheel: Wheel, soil: Soil, load, options: Options = Option
     """Entry angle from Bekker's closed-form rigid-wheel sinkage, rad.
 
     z = [3W / ((3 − n)·B·k·√D)]^(2/(2n+1)) with σ = k·z^n (k = k_eq / r^n), i.e. without
-    shear stresses and the θm shift; the Newton solve starts here.
+    shear stresses and the θm shift; the solve starts here.
     """
     r = wheel.radius
     k = pressure_modulus(wheel, soil, options) / r**soil.n
@@ -227,8 +227,8 @@ class Contact(eqx.Module):
     - `theta_r`: exit angle θr, rad.
     - `sinkage`: h = r(1 − cos θf), m.
     - `rear_sinkage`: h1 = r(1 − cos θr), m.
-    - `residual`: ln W − ln W_load at the last evaluated iterate, before the final Newton
-      step; the residual at `theta_f` is of order `residual`², below 1e-13.
+    - `residual`: ln W − ln W_load at the last evaluated iterate, before the final
+      step; the residual at `theta_f` is far smaller (the tests check it below 1e-12 of W).
     - `status`: 0 ok, 1 the load sinks the wheel past its axle, 2 not converged.
     """
 

@@ -47,7 +47,7 @@ def test_solution_satisfies_load_balance(points):
         state = dw.contact(wheel, soil, row[2], row[3], opts)
         residual = dw.load_residual(state.theta_f, wheel, soil, row[2], row[3], opts)
         assert abs(float(residual)) < 1e-12 * row[2]
-        assert abs(float(state.residual)) <= 1e-7  # before the final, unevaluated Newton step
+        assert abs(float(state.residual)) <= 1e-8  # before the final, unevaluated step
 
 
 def test_fewer_nodes_are_less_accurate(points):
