@@ -25,7 +25,8 @@ OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 # %%
 soil = dw.soil_preset()
 chi = lambda d, b, i: dw.evaluate(dw.Wheel(d, b), soil, 32.7, i, np.radians(25.0)).chi  # noqa: E731
-print("d chi / d(D, B, i) at the paper's sample III, 20 % slip:", jax.grad(chi, argnums=(0, 1, 2))(0.30, 0.15, 0.20))
+gradient = jax.jit(jax.grad(chi, argnums=(0, 1, 2)))
+print("d chi / d(D, B, i) at the paper's sample III, 20 % slip:", gradient(0.30, 0.15, 0.20))
 
 # %% [markdown]
 # ## A torque-limited design
@@ -55,11 +56,13 @@ print(optim.optimise(pulling).design)
 # ## The traction–steering trade-off
 #
 # Varying the weight A1 of Ψ (A2 = 1 − A1) traces the Pareto front of (Ψ, η_s). Because
-# η_s is two orders of magnitude larger than Ψ, the raw χ follows η_s until A1 is close to 1.
+# η_s is two orders of magnitude larger than Ψ, the raw χ follows η_s until A1 is close to 1;
+# between A1 ≈ 0.98 and 1 the optimum moves across the whole box and the solver needs many
+# more iterations (check `converged`; `diffwheel pareto --points N` runs a full sweep of A1).
 
 # %%
-front = optim.pareto_front(problem, [0.0, 0.7, 0.95, 0.99, 1.0])
+front = optim.pareto_front(problem, [0.0, 0.7, 1.0])
 for p in front:
     print(f"A1 = {p['A1']:.2f}: D = {p['diameter']:.3f}, B = {p['width']:.3f}, i = {p['slip']:.3f}, "
-          f"psi = {p['psi']:+.4f}, eta_s = {p['eta_s']:.3f}")
+          f"psi = {p['psi']:+.4f}, eta_s = {p['eta_s']:.3f}, converged: {p['converged']}")
 optim.plot_pareto(front, OUT / "pareto.png")
