@@ -33,6 +33,16 @@ def write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text)
 
 
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend: figures go to files only."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def save_figure(fig, path: str | Path, **kwargs) -> None:
     """Save a matplotlib figure to `path` atomically and close it."""
     import matplotlib.pyplot as plt

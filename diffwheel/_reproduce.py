@@ -16,7 +16,7 @@ import numpy as np
 
 from ._batch import evaluate_many
 from ._contact import contact, rim_stresses
-from ._io import save_figure, write_text
+from ._io import pyplot, save_figure, write_text
 from ._params import Options, Soil, Wheel
 from ._rolling import rolling_state
 
@@ -136,17 +136,8 @@ def decide_claims(soil: Soil, options: Options, grids: dict | None = None) -> li
 
 # --- figures ------------------------------------------------------------------------------
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _figure_geometry(out: Path, grid, diameters, widths):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, key, label in ((axes[0], "drawbar_pull", "drawbar pull $P_D$ (N)"),
                            (axes[1], "torque", "driving torque $T$ (N·m)")):
@@ -185,7 +176,7 @@ def _figure_geometry(out: Path, grid, diameters, widths):
 
 
 def _figure_samples(out: Path, smp, slips):
-    plt = _plt()
+    plt = pyplot()
     labels = [f"{n}: B = {b:.2f}, D = {d:.2f} m (ζ = {b / d:.2f})" for n, (b, d) in SAMPLES.items()]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for k, label in enumerate(labels):
@@ -218,7 +209,7 @@ def _figure_samples(out: Path, smp, slips):
 
 
 def _figure_stresses(out: Path, soil: Soil, options: Options):
-    plt = _plt()
+    plt = pyplot()
     wheel = Wheel(0.30, 0.15)
     state = contact(wheel, soil, FIG2_LOAD, FIG2_SLIP, options)
     theta = np.linspace(float(state.theta_r), float(state.theta_f), 400)

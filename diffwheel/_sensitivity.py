@@ -113,11 +113,9 @@ def sensitivity_report(table: dict, out, heading: str, extra: str = "") -> None:
 
 def tornado_figure(table: dict):
     """Tornado plots of the elasticities, one panel per output, inputs sorted by size."""
-    import matplotlib
+    from ._io import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, axes = plt.subplots(2, 4, figsize=(16, 8))
     for ax, output in zip(axes.ravel(), SENSITIVITY_OUTPUTS):
         ranked = ranked_inputs(table, output)[::-1]

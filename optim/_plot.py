@@ -5,25 +5,16 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from diffwheel._io import save_figure
+from diffwheel._io import pyplot, save_figure
 
 from ._problem import CONSTRAINTS, DesignProblem
 from ._solver import DesignResult, evaluate_designs
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_design_path(problem: DesignProblem, result: DesignResult, path, resolution: int = 61) -> None:
     """Objective map over (D, B) at the optimal slip, constraint boundaries, the path of
     the returned start across augmented-Lagrangian updates and the optimum; PNG at `path`."""
-    plt = _pyplot()
+    plt = pyplot()
     lo, hi = np.asarray(problem.lower), np.asarray(problem.upper)
     d = np.linspace(lo[0], hi[0], resolution)
     b = np.linspace(lo[1], hi[1], resolution)
@@ -53,7 +44,7 @@ def plot_design_path(problem: DesignProblem, result: DesignResult, path, resolut
 
 def plot_pareto(front: list[dict], path, marked: float = 0.7) -> None:
     """Ψ vs η_s of the optima over A1, the paper's A1 = 0.7 marked; PNG at `path`."""
-    plt = _pyplot()
+    plt = pyplot()
     psi = np.array([p["psi"] for p in front])
     eta = np.array([p["eta_s"] for p in front])
     fig, ax = plt.subplots(figsize=(6.5, 4.6))
