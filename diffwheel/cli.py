@@ -254,7 +254,7 @@ def design_problem(args):
     """A DesignProblem from --problem and the problem flags."""
     import tomllib
 
-    from optim import PROBLEM_FIELDS, problem_from_spec
+    from optim import problem_from_spec
 
     spec, source = {}, "problem"
     if args.problem:
@@ -273,8 +273,7 @@ def design_problem(args):
     if not 1 <= args.starts <= 1024:
         raise ParameterError(f"starts must be an integer in [1, 1024], got {args.starts}")
     soil, options = model_inputs(args)
-    return problem_from_spec({k: spec.get(k) for k in PROBLEM_FIELDS} | {k: v for k, v in spec.items()
-                                                                        if k not in PROBLEM_FIELDS}, soil, options, source)
+    return problem_from_spec(spec, soil, options, source)
 
 
 def cmd_optimise(args) -> int:
