@@ -22,7 +22,7 @@ from ._stress import (
     rolling_shear_displacement,
     shear_stress,
 )
-from ._trig import sin_cos
+from ._elementary import sin_cos
 
 # Status codes shared by every output that carries one.
 OK, SINKS_PAST_AXLE, NOT_CONVERGED = 0, 1, 2

@@ -20,7 +20,7 @@ from ._stress import (
     passive_pressure_coefficients,
     shear_strength,
 )
-from ._trig import sin, sin_cos
+from ._elementary import sin, sin_cos
 
 
 # The y rule of the rim-shear integral: y = (B/2)·u², 12 Gauss–Legendre nodes in u. Near

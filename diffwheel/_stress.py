@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from . import _trig
+from . import _elementary
 from ._params import Options, Soil, Wheel
 
 
@@ -70,7 +70,7 @@ def rolling_shear_displacement(theta, theta_f, slip, radius):
 
     j(θ) = r[(θf − θ) − (1 − i)(sin θf − sin θ)], for rim angles |θ| <= π/2.
     """
-    return radius * ((theta_f - theta) - (1.0 - slip) * (jnp.sin(theta_f) - _trig.sin(theta)))
+    return radius * ((theta_f - theta) - (1.0 - slip) * (jnp.sin(theta_f) - _elementary.sin(theta)))
 
 
 def shear_strength(normal_stress, cohesion, phi):
@@ -81,8 +81,13 @@ def shear_strength(normal_stress, cohesion, phi):
 
 def mobilised_fraction(displacement, modulus):
     """Fraction 1 − exp(−j/K) of the shear strength that a displacement j mobilises
-    (Janosi–Hanamoto); the paper prints e^(−jK), a misprint. j and K in m."""
-    return -jnp.expm1(-displacement * (1.0 / modulus))
+    (Janosi–Hanamoto); the paper prints e^(−jK), a misprint. j and K in m.
+
+    Computed as 1 − e^(−j/K) with the polynomial `_elementary.exp` (vectorised; see there)
+    rather than −expm1(−j/K): for j ≪ K that keeps an absolute error of ~1e-16 instead of
+    a relative one, which is all the stress integrals see.
+    """
+    return 1.0 - _elementary.exp(-displacement * (1.0 / modulus))
 
 
 def shear_stress(normal_stress, displacement, cohesion, phi, modulus):
