@@ -36,7 +36,7 @@ _LOG_MIN = float(np.log(1e-6))
 # order tolerance^1.6, below 1e-12.
 _TOLERANCE = 1e-8
 _MAX_ITERATIONS = 40
-_COARSE_STEPS, _COARSE_NODES = 3, 8
+_COARSE_STEPS, _COARSE_NODES = 3, 6
 
 
 def max_stress_angle(theta_f, slip, soil: Soil):
