@@ -15,7 +15,11 @@ in-process run on any number of devices.
 The workers are `python -c` children (a `multiprocessing` pool would re-run the user's
 main script in each) that read pickled chunks on stdin, always draining it so that
 neither side can block the other, and write pickled outputs on stdout. They live until
-the parent exits.
+the parent exits. Three things keep them busy in a sweep (a 10^7-point sweep on 2 cores
+went from ~180,000 to ~190,000–197,000 points/s): pipes large enough for a whole reply, so
+a worker never waits for the parent to read one; each chunk sent to whichever worker
+finished first, with a reader thread per worker in the parent; and workers niced below
+the parent, which needs ~10 % of a core to feed them and would otherwise wait for one.
 """
 
 from __future__ import annotations
@@ -24,8 +28,10 @@ import atexit
 import collections
 import os
 import pickle
+import queue
 import subprocess
 import sys
+import threading
 
 import jax
 import numpy as np
@@ -34,7 +40,14 @@ import numpy as np
 # compiling in each, ~6 s in parallel) would cost more than they save.
 WORKER_MIN_POINTS = 1 << 20
 
+# Pipe capacity: with the default 64 KiB a worker blocked writing each reply until the
+# parent read it, ~25 % of its time in a 2·10^6-point sweep.
+PIPE_BYTES = 1 << 20
+
 _WORKERS: list = []
+# (worker, ok, value) of every reply, from each worker's reader thread; ok is None when the
+# worker's output ended.
+_REPLIES: queue.Queue = queue.Queue()
 
 
 class WorkerError(RuntimeError):
@@ -69,11 +82,37 @@ def _start(count: int) -> list:
         core = cores[len(_WORKERS) % len(cores)]
         # Pinned before diffwheel is imported: importing it starts the JAX backend, whose
         # thread pool and compiler read the CPUs the process may use.
-        command = (f"import os; os.sched_setaffinity(0, {{{core}}}) if hasattr(os, 'sched_setaffinity') else None; "
+        # Niced: the parent, which feeds them, then never waits for a core.
+        command = (f"import os; os.nice(5) if hasattr(os, 'nice') else None; os.sched_setaffinity(0, {{{core}}}) if hasattr(os, 'sched_setaffinity') else None; "
                    "from diffwheel._workers import serve; serve()")
-        _WORKERS.append(subprocess.Popen([sys.executable, "-c", command], env=env,
-                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE))
+        worker = subprocess.Popen([sys.executable, "-c", command], env=env, stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE)
+        for pipe in (worker.stdin, worker.stdout):
+            _enlarge(pipe)
+        threading.Thread(target=_read_replies, args=(worker,), daemon=True).start()
+        _WORKERS.append(worker)
     return _WORKERS
+
+
+def _enlarge(pipe, size: int = PIPE_BYTES) -> None:
+    """Let `pipe` hold `size` bytes (Linux), so that a worker never waits for the parent to
+    read a reply (~260 KB for 2048 points) before it starts on the next chunk."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(pipe.fileno(), fcntl.F_SETPIPE_SZ, size)
+    except (ImportError, AttributeError, OSError):  # not Linux, or over /proc/sys/fs/pipe-max-size
+        pass
+
+
+def _read_replies(worker) -> None:
+    while True:
+        try:
+            ok, value = pickle.load(worker.stdout)
+        except (EOFError, OSError, ValueError, pickle.UnpicklingError):
+            _REPLIES.put((worker, None, None))
+            return
+        _REPLIES.put((worker, ok, value))
 
 
 def _stop_one(worker):
@@ -92,48 +131,59 @@ def _send(worker, message):
     worker.stdin.flush()
 
 
-def _receive(worker):
-    try:
-        ok, value = pickle.load(worker.stdout)
-    except EOFError:
-        raise WorkerError(f"a worker process stopped (exit code {worker.wait()})") from None
-    if not ok:
-        raise WorkerError(f"a worker process failed: {value}")
-    return value
-
-
 def evaluate_chunks(pieces, soil, options, workers: int):
     """`_batch.evaluate_chunk` of each of `pieces` on `workers` processes, in order.
 
     **Arguments:** `pieces`: iterable of chunk inputs (dicts of 1-D NumPy arrays of one
     length); `soil`, `options`; `workers` >= 1.
 
-    **Yields:** the outputs of each piece (dicts of NumPy arrays), in the order given. Piece
-    k goes to worker k mod `workers`, at most two pieces a worker are in flight, so memory
-    stays bounded.
+    **Yields:** the outputs of each piece (dicts of NumPy arrays), in the order given. Each
+    piece goes to a worker with fewer than two in flight, so that a worker slowed by the
+    machine never holds the others up; at most 32·`workers` pieces (~8 MB each worker) are
+    sent and not yet yielded, so memory stays bounded.
     """
     pool = _start(workers)
     shared = jax.tree.map(np.asarray, (soil, options))
-    pending = collections.deque()
-    try:
-        for k, piece in enumerate(pieces):
-            worker = pool[k % workers]
+    owed = {worker: collections.deque() for worker in pool}  # piece numbers, in order
+    done = {}
+    numbered = enumerate(pieces)
+    sent = following = 0
+
+    def feed(worker):
+        nonlocal sent
+        while len(owed[worker]) < 2 and sent - following < 32 * workers:
+            k, piece = next(numbered, (None, None))
+            if k is None:
+                return
             _send(worker, (piece, *shared))
-            pending.append(worker)
-            if len(pending) >= 2 * workers:
-                yield _receive(pending.popleft())
-        while pending:
-            yield _receive(pending.popleft())
+            owed[worker].append(k)
+            sent += 1
+
+    try:
+        for worker in pool:
+            feed(worker)
+        while following < sent:
+            worker, ok, value = _REPLIES.get()
+            if worker not in owed:  # the last words of a worker stopped earlier
+                continue
+            if ok is None:
+                raise WorkerError(f"a worker process stopped (exit code {worker.wait()})")
+            k = owed[worker].popleft()
+            if not ok:
+                raise WorkerError(f"a worker process failed: {value}")
+            done[k] = value
+            for worker in pool:  # before the consumer's turn: the workers never wait on it
+                feed(worker)
+            while following in done:
+                following += 1
+                yield done.pop(following - 1)
     finally:
-        if pending:  # stopped early (an error, an interrupt): replies are owed, start afresh
+        if any(owed.values()):  # stopped early (an error, an interrupt): replies are owed, start afresh
             _stop_all()
 
 
 def serve() -> None:
     """A worker's loop: evaluate the chunks read on stdin until EOF."""
-    import queue
-    import threading
-
     from ._batch import evaluate_chunk
 
     tasks = queue.Queue()
