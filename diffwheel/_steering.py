@@ -88,8 +88,10 @@ def lever_moment_sum(coefficient, x, half_width, tan_yaw, modulus):
     The y-integral of the rim-shear moment (Eq. 16) at the θ nodes x_k = r sin θ_k, with
     c_k the θ weight times the shear strength there, b = B/2. One flat sum over the θ × y
     nodes (XLA's CPU code for a nested sum is ~3x slower). The derivative rule takes the
-    derivatives of l·(1 − e^(−l tan β/K)) in closed form, again in one flat sum: the
-    gradient of χ costs ~15 % less than by differentiating the sum operation by operation.
+    derivatives of l·(1 − e^(−l tan β/K)) in closed form, as four sums over y at each θ
+    node from one reduction, so that the polynomial exponential is evaluated on the grid
+    twice rather than five times: the gradient of χ costs ~10 % less than with separate
+    sums (and ~25 % less than by differentiating the sum operation by operation).
 
     **Arguments:** `coefficient` c_k (any unit u) and `x` (m), one shape; `half_width` b
     (m), `tan_yaw` tan β, `modulus` K (m).
@@ -106,15 +108,18 @@ def _lever_moment_sum_jvp(primals, tangents):
     dc, dx, db, dt, dK = tangents
     s, w, lever, mobilised = _lever_terms(x, b, t, K)
     # F(l) = l·m(l), m = 1 − e, e = exp(−l t/K): F' = m + l (t/K) e, ∂F/∂t = l² e/K,
-    # ∂F/∂K = −l² e t/K², and l = √((b s)² + x²) moves with x and b.
+    # ∂F/∂K = −l² e t/K², and l = √((b s)² + x²) moves with x (∂l/∂x = x/l) and b
+    # (∂l/∂b = b s²/l). The tangent is linear in the per-node sums over y of F, F'/l,
+    # F' s²/l and l² e: one reduction of the grid, which XLA then evaluates once for the
+    # value and every cotangent.
     remaining = 1.0 - mobilised
-    f = lever * mobilised
-    weighted = c[..., None] * w
-    d_lever = (x[..., None] * dx[..., None] + b * s**2 * db) / lever
-    d_f = ((mobilised + lever * (t / K) * remaining) * d_lever
-           + lever**2 * remaining / K * (dt - t * dK / K))
-    value = b * jnp.sum((weighted * f).ravel())
-    tangent = jnp.sum((b * (dc[..., None] * w * f + weighted * d_f) + db * weighted * f).ravel())
+    slope = (mobilised + lever * (t / K) * remaining) / lever
+    integrands = jnp.stack([lever * mobilised, slope, slope * s**2, lever**2 * remaining], axis=-1)
+    f_sum, slope_sum, width_sum, rate_sum = jnp.moveaxis(jnp.sum(integrands * w[:, None], axis=-2), -1, 0)
+    value = b * jnp.sum(c * f_sum)
+    tangent = (b * jnp.sum(dc * f_sum + c * x * dx * slope_sum)
+               + db * jnp.sum(c * (f_sum + b**2 * width_sum))
+               + b * (dt - t * dK / K) / K * jnp.sum(c * rate_sum))
     return value, tangent
 
 
