@@ -15,7 +15,9 @@ The shear laws need exp(−j/K) at every rim node and, in the rim-shear moment, 
 node of a θ × y grid (384 a point). XLA's `expm1` and `exp` there made the rim-shear
 fusion the costliest of the model (~1.7 µs a point); `exp` below, a Taylor polynomial
 after the usual reduction x = k·ln 2 + r, |r| <= ln 2 / 2, with 2^k built from its bits,
-takes it to ~0.9 µs.
+takes it to ~0.9 µs. The Bekker law keeps XLA's `exp`: XLA fuses a cheap polynomial into
+each of its consumers and evaluates it once for each, and σ has several (the polynomial
+there made a point 20 % slower).
 
 All agree with NumPy to a few units in the last place on their domains
 (tests/test_elementary.py).

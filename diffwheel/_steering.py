@@ -110,8 +110,7 @@ def _lever_moment_sum_jvp(primals, tangents):
     # F(l) = l·m(l), m = 1 − e, e = exp(−l t/K): F' = m + l (t/K) e, ∂F/∂t = l² e/K,
     # ∂F/∂K = −l² e t/K², and l = √((b s)² + x²) moves with x (∂l/∂x = x/l) and b
     # (∂l/∂b = b s²/l). The tangent is linear in the per-node sums over y of F, F'/l,
-    # F' s²/l and l² e: one reduction of the grid, which XLA then evaluates once for the
-    # value and every cotangent.
+    # F' s²/l and l² e: one reduction of the grid serves the value and every cotangent.
     remaining = 1.0 - mobilised
     slope = (mobilised + lever * (t / K) * remaining) / lever
     integrands = jnp.stack([lever * mobilised, slope, slope * s**2, lever**2 * remaining], axis=-1)

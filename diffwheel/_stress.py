@@ -83,9 +83,10 @@ def mobilised_fraction(displacement, modulus):
     """Fraction 1 − exp(−j/K) of the shear strength that a displacement j mobilises
     (Janosi–Hanamoto); the paper prints e^(−jK), a misprint. j and K in m.
 
-    Computed as 1 − e^(−j/K) with the polynomial `_elementary.exp` (vectorised; see there)
-    rather than −expm1(−j/K): for j ≪ K that keeps an absolute error of ~1e-16 instead of
-    a relative one, which is all the stress integrals see.
+    Computed as 1 − e^(−j/K) with the polynomial `_elementary.exp`, which XLA vectorises
+    (its `expm1` made the rim-shear moment ~2x as costly; see there). For j ≪ K the
+    difference is accurate to ~1e-16 absolute rather than relative, which is all the
+    stress integrals see.
     """
     return 1.0 - _elementary.exp(-displacement * (1.0 / modulus))
 

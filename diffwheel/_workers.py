@@ -106,6 +106,7 @@ def _enlarge(pipe, size: int = PIPE_BYTES) -> None:
 
 
 def _read_replies(worker) -> None:
+    """Put each reply of `worker` on `_REPLIES` as it arrives, then its end."""
     while True:
         try:
             ok, value = pickle.load(worker.stdout)
