@@ -7,7 +7,8 @@ writes benchmarks/results.json (atomically) and prints it. Measured:
 - steady-state points/s of the rolling model alone and of the full χ (rolling +
   steering + indices), compiled, over random feasible points;
 - the cost of the gradient of χ with respect to every input (reverse mode) relative to
-  one forward evaluation of χ;
+  one forward evaluation of χ, both in calls of the library's chunk size (and, for
+  comparison, in one call over all the points);
 - compile time of the full model's chunk function;
 - peak RSS (the sweep's process and its workers together) and points/s of a 10^7-point
   `diffwheel sweep` to .zarr in a subprocess (10^5 with --quick), including start-up,
@@ -98,23 +99,30 @@ def compile_seconds(points: dict, soil, options) -> float:
     return first - best_time(lambda: _batch.evaluate_chunk(points, soil, options), repeat=2)
 
 
-def gradient_ratio(count: int, soil, options) -> dict:
-    """Time of d χ / d (every input) per point, relative to χ alone (one device, vmapped)."""
+def gradient_ratio(count: int, soil, options, per_call: int = _batch.DEFAULT_CHUNK) -> dict:
+    """Time of d χ / d (every input) per point, relative to χ alone (one device, vmapped),
+    over `count` points in calls of `per_call` points.
+
+    Every batched path of the library evaluates in chunks of `_batch.DEFAULT_CHUNK`; the
+    reverse pass keeps θ × y grids of the rim-shear moment per point, so much larger calls
+    run from main memory and cost more per point (the JSON records one call of 16,384 too).
+    """
     points = random_points(count, seed=1)
     for key in _batch.SOIL_INPUTS:
         points[key] = np.full(count, float(getattr(soil, key)))
     for key in _batch.OPTION_INPUTS:
         points[key] = np.full(count, float(getattr(options, key)))
+    calls = [{k: v[a:a + per_call] for k, v in points.items()} for a in range(0, count, per_call)]
 
     def chi(values):
         return _batch.point_outputs(values, soil, options)["chi"]
 
     forward = jit(jax.vmap(chi))
     reverse = jit(jax.vmap(jax.grad(chi)))
-    jax.block_until_ready((forward(points), reverse(points)))
-    t_forward = best_time(lambda: forward(points))
-    t_reverse = best_time(lambda: reverse(points))
-    return {"inputs": len(points), "forward_us_per_point": 1e6 * t_forward / count,
+    jax.block_until_ready((forward(calls[0]), reverse(calls[0])))
+    t_forward = best_time(lambda: [forward(c) for c in calls])
+    t_reverse = best_time(lambda: [reverse(c) for c in calls])
+    return {"inputs": len(points), "points_per_call": min(per_call, count), "forward_us_per_point": 1e6 * t_forward / count,
             "gradient_us_per_point": 1e6 * t_reverse / count, "gradient_over_forward": t_reverse / t_forward}
 
 
@@ -263,6 +271,7 @@ def main(argv=None) -> int:
         "full_chi_points_per_second": throughput(_batch.evaluate_chunk, points, soil, options),
         "rolling_points_per_second": throughput(_batch.sharded(rolling_outputs), points, soil, options),
         "gradient": gradient_ratio(4096 if args.quick else 16384, soil, options),
+        "gradient_one_call": gradient_ratio(4096 if args.quick else 16384, soil, options, per_call=1 << 40),
         "sweep": sweep,
         "sweep_end_to_end_points_per_second_by_workers": placement,
         "scipy": scipy_baseline(20 if args.quick else 200),
