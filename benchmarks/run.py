@@ -82,11 +82,16 @@ def rolling_outputs(values, soil, options):
     return {"drawbar_pull": out.drawbar_pull, "torque": out.torque, "sinkage": out.sinkage, "status": out.status}
 
 
+def split(points: dict, size: int) -> list:
+    """`points` (dict of equal-length arrays) in consecutive pieces of at most `size`."""
+    total = len(next(iter(points.values())))
+    return [{k: v[a:a + size] for k, v in points.items()} for a in range(0, total, size)]
+
+
 def throughput(run, points: dict, soil, options) -> float:
     """Steady-state points/s of a `_batch.sharded` function over `points`, chunk by chunk."""
     total = len(points["diameter"])
-    size = _batch.chunk_size(total)
-    chunks = [{k: v[a:a + size] for k, v in points.items()} for a in range(0, total, size)]
+    chunks = split(points, _batch.chunk_size(total))
     run(chunks[0], soil, options)  # compile
     return total / best_time(lambda: [run(c, soil, options) for c in chunks])
 
@@ -112,7 +117,7 @@ def gradient_ratio(count: int, soil, options, per_call: int = _batch.DEFAULT_CHU
         points[key] = np.full(count, float(getattr(soil, key)))
     for key in _batch.OPTION_INPUTS:
         points[key] = np.full(count, float(getattr(options, key)))
-    calls = [{k: v[a:a + per_call] for k, v in points.items()} for a in range(0, count, per_call)]
+    calls = split(points, per_call)
 
     def chi(values):
         return _batch.point_outputs(values, soil, options)["chi"]

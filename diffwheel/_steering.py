@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from ._contact import Contact, rim_nodes, rim_radial_stress
+from ._elementary import sin, sin_cos
 from ._params import Options, Soil, Wheel
 from ._quadrature import clustered_rule, gauss_legendre
 from ._stress import (
@@ -20,7 +21,6 @@ from ._stress import (
     passive_pressure_coefficients,
     shear_strength,
 )
-from ._elementary import sin, sin_cos
 
 
 # The y rule of the rim-shear integral: y = (B/2)·u², 12 Gauss–Legendre nodes in u. Near
