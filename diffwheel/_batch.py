@@ -19,7 +19,6 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import _workers
 from ._compile import jit
 from ._evaluate import performance_state
 from ._params import Options, ParameterError, Soil, Wheel
@@ -148,7 +147,7 @@ def chunk_size(total: int, chunk: int = DEFAULT_CHUNK, devices: int | None = Non
     return min(chunk, 1 << max(0, total - 1).bit_length()) * devices
 
 
-def evaluate_range(inputs, start: int, stop: int, soil: Soil, options: Options, size: int, workers: int = 0):
+def evaluate_range(inputs, start: int, stop: int, soil: Soil, options: Options, size: int):
     """The model at points `start <= k < stop`, in pieces of at most `size` points.
 
     **Arguments:**
@@ -157,45 +156,35 @@ def evaluate_range(inputs, start: int, stop: int, soil: Soil, options: Options, 
       points a..b-1 (SI units, yaw in rad).
     - `start`, `stop`: the range of point numbers.
     - `soil`, `options`: inputs shared by every point.
-    - `size`: points per compiled call (`chunk_size`; with workers, of one device).
-    - `workers`: 0 evaluates in this process over its devices; n >= 1 on n worker
-      processes, one core and one device each (`_workers`).
+    - `size`: points per compiled call (`chunk_size`), split over this process's devices.
 
     **Yields:** `(a, b, outputs)` for consecutive pieces: every OUTPUT_KEYS entry (NaN
     where the status is not ok) and `status` (0 ok, 1 sinks past axle, 2 not converged).
     """
-    starts = range(start, stop, size)
-
-    def piece(a):
+    for a in range(start, stop, size):
         b = min(a + size, stop)
         # Pad the piece with its first point, so that every call has one shape.
-        return {k: np.concatenate([v, np.full(size - (b - a), v[0])]) for k, v in inputs(a, b).items()}
-
-    pieces = (piece(a) for a in starts)
-    if workers:
-        outputs = _workers.evaluate_chunks(pieces, soil, options, workers)
-    else:
-        outputs = (evaluate_chunk(p, soil, options) for p in pieces)
-    for a, out in zip(starts, outputs):
-        b = min(a + size, stop)
-        out = {k: np.asarray(v)[: b - a] for k, v in out.items()}
+        piece = {k: np.concatenate([v, np.full(size - (b - a), v[0])]) for k, v in inputs(a, b).items()}
+        out = {k: np.asarray(v)[: b - a] for k, v in evaluate_chunk(piece, soil, options).items()}
         bad = out["status"] != 0
         yield a, b, {k: np.where(bad, np.nan, v) if k in OUTPUT_KEYS else v for k, v in out.items()}
 
 
-def collect(pieces, total: int, on_chunk=None) -> dict:
-    """The `(start, stop, outputs)` pieces of `evaluate_range` gathered into flat arrays.
+def collect(pieces, start: int, stop: int, on_chunk=None) -> dict:
+    """The `(a, b, outputs)` pieces of `evaluate_range(..., start, stop, ...)` gathered
+    into flat arrays over points start..stop-1.
 
-    **Arguments:** `pieces`; `total` points in all; `on_chunk`: optional callback
-    `(done, total)` after each piece.
+    **Arguments:** `pieces`; `start`, `stop`: their range; `on_chunk`: optional callback
+    `(done, stop - start)` after each piece.
     """
+    total = stop - start
     results = {k: np.empty(total) for k in OUTPUT_KEYS}
     results["status"] = np.empty(total, dtype=np.int32)
-    for start, stop, out in pieces:
+    for a, b, out in pieces:
         for k in results:
-            results[k][start:stop] = out[k]
+            results[k][a - start:b - start] = out[k]
         if on_chunk is not None:
-            on_chunk(stop, total)
+            on_chunk(b - start, total)
     return results
 
 
@@ -226,5 +215,5 @@ def evaluate_many(values: dict, soil: Soil, options: Options = Options(), chunk:
     total = math.prod(shape)
     pieces = evaluate_range(lambda a, b: {k: v[a:b] for k, v in flat.items()}, 0, total, soil, options,
                             chunk_size(total, chunk))
-    results = collect(pieces, total, on_chunk)
+    results = collect(pieces, 0, total, on_chunk)
     return {k: v.reshape(shape) for k, v in results.items()}

@@ -14,6 +14,7 @@ Coordinates use the names and units of the command line: `diameter`, `width` (m)
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -34,7 +35,7 @@ from ._contact import STATUS_NAMES
 from ._evaluate import DEFAULT_YAW_DEG
 from ._io import atomic_path, replace_path
 from ._params import BOUNDS, SOIL_KEYS, Options, ParameterError, Soil, check_value, soil_preset
-from ._workers import default_workers
+from ._workers import default_workers, run_tasks
 
 # Numeric `--set` keys: the soil and option parameters a sweep can vary point by point.
 # (pressure, bulldozing and psi_slip_power change the compiled model: one value a sweep.)
@@ -46,6 +47,8 @@ INPUT_UNITS = {"diameter": "m", "width": "m", "load": "N", "slip": "1", "yaw": "
 STORE_CHUNK = 1 << 17         # points per chunk of a Zarr store (1 MiB a variable)
 STATUS_FILL = -1               # status of a point a partial store has not computed yet
 _PROGRESS = ".diffwheel-progress"  # completed-chunk markers inside a partial store
+# Compiled calls in one task of an in-memory sweep (a worker's reply: ~4 MB at 2048 points).
+_TASK_PIECES = 16
 
 
 def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diameter, width, load, slip,
@@ -81,7 +84,7 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
       sweeps of 2^20 points or more on one CPU host, else 0. The results are the same
       bit for bit either way.
     - `on_chunk`: optional callback `(done, total)`: once at the start (`done` > 0 when
-      resuming) and after each chunk.
+      resuming), then after each store chunk (with `store`) or every 16 compiled calls.
 
     **Returns:** an `xarray.Dataset` with every output of `evaluate --json` as a variable
     (`OUTPUT_KEYS`, NaN where the point is infeasible) and `status` (0 ok, 1 the load sinks
@@ -104,22 +107,67 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
     attrs = fixed_inputs(soil, options, coords)
     workers = default_workers(total) if workers is None else workers
     size = chunk_size(total, chunk, devices=1 if workers else None)
-
-    def inputs(start, stop):
-        index = np.unravel_index(np.arange(start, stop), shape)
-        return {_DEGREES.get(k, k): np.deg2rad(v[i]) if k in _DEGREES else v[i]
-                for (k, v), i in zip(coords.items(), index)}
-
-    def pieces(start, stop):
-        return evaluate_range(inputs, start, stop, soil, options, size, workers)
-
+    # Soil and options travel to the workers with every task: as NumPy, not device arrays.
+    task = functools.partial(_Points, _Grid(coords), *jax.tree.map(np.asarray, (soil, options)), size)
     if store is not None:
-        _fill_store(Path(store), coords, attrs, pieces, (chunk, store_chunk), on_chunk)
+        _fill_store(Path(store), coords, attrs, task, (chunk, store_chunk), workers, on_chunk)
         return xr.open_zarr(store, chunks=None)
     if on_chunk is not None:
         on_chunk(0, total)
-    results = collect(pieces(0, total), total, on_chunk)
+    tasks = [task(a, min(a + _TASK_PIECES * size, total)) for a in range(0, total, _TASK_PIECES * size)]
+    done = zip(tasks, _run(tasks, workers))
+    results = collect(((t.start, t.stop, out) for t, out in done), 0, total, on_chunk)
     return _dataset(coords, {k: v.reshape(shape) for k, v in results.items()}, attrs)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Grid:
+    """`inputs(start, stop)` of `evaluate_range` over the grid of `coords` (points in C
+    order); picklable, so that a worker process builds its own inputs."""
+
+    coords: dict
+
+    def __call__(self, start: int, stop: int) -> dict:
+        index = np.unravel_index(np.arange(start, stop), tuple(len(v) for v in self.coords.values()))
+        return {_DEGREES.get(k, k): np.deg2rad(v[i]) if k in _DEGREES else v[i]
+                for (k, v), i in zip(self.coords.items(), index)}
+
+
+@dataclasses.dataclass(frozen=True)
+class _Points:
+    """A sweep's unit of work, run in this process or sent to a worker: the outputs of
+    points start..stop-1 of `grid` (`evaluate_range`, `size` points a call).
+
+    With `store`, the points are one whole chunk of that Zarr store, at `region`: they are
+    written there (by process 0 under `jax.distributed`) and nothing is returned, so that
+    neither the outputs nor their compression pass through the parent process.
+    """
+
+    grid: _Grid
+    soil: Soil
+    options: Options
+    size: int
+    start: int
+    stop: int
+    store: str | None = None
+    region: tuple | None = None
+
+    def __call__(self):
+        out = collect(evaluate_range(self.grid, self.start, self.stop, self.soil, self.options, self.size),
+                      self.start, self.stop)
+        if self.store is None:
+            return out
+        if jax.process_index() == 0:
+            arrays = zarr.open_group(self.store, mode="r+")
+            block = [s.stop - s.start for s in self.region]
+            for name, values in out.items():
+                arrays[name][self.region] = values.reshape(block)
+        return None
+
+
+def _run(tasks: list, workers: int):
+    """The value of each of `tasks`, in order: here, or on `workers` processes."""
+    return run_tasks(tasks, workers) if workers else (task() for task in tasks)
 
 
 def grid_coordinates(soil: Soil, given: dict) -> dict:
@@ -256,11 +304,11 @@ def _create_store(path: Path, coords: dict, attrs: dict, block: tuple) -> None:
                            attributes=attributes)
 
 
-def _fill_store(path: Path, coords: dict, attrs: dict, pieces, chunks: tuple, on_chunk) -> None:
+def _fill_store(path: Path, coords: dict, attrs: dict, task, chunks: tuple, workers: int, on_chunk) -> None:
     """Evaluate the store chunks `path` lacks into `.NAME.partial`, then move it onto `path`.
 
-    `pieces(start, stop)` yields the outputs of points start..stop-1 piece by piece;
-    `chunks` is `(chunk, store_chunk)` of `sweep`.
+    `task(start, stop, store, region)` is the `_Points` that computes and stores one
+    chunk; `chunks` is `(chunk, store_chunk)` of `sweep`; `workers` as in `sweep`.
 
     A chunk counts as stored once every variable's part of it is written and its marker
     file exists, so an interruption anywhere loses at most the chunks in flight. A partial
@@ -287,26 +335,14 @@ def _fill_store(path: Path, coords: dict, attrs: dict, pieces, chunks: tuple, on
     finished = sum(stop - start for (start, stop, _), d in zip(regions, done) if d)
     if on_chunk is not None:
         on_chunk(finished, total)
-    arrays = zarr.open_group(partial, mode="r+") if writer else None
     todo = [k for k in range(len(regions)) if not done[k]]
-    for run in _runs(todo):
-        queue = iter(run)
-        k = next(queue)
-        pending = []  # outputs not yet stored, from point regions[k][0] on
-        for start, stop, out in pieces(regions[run[0]][0], regions[run[-1]][1]):
-            pending.append(out)
-            while k is not None and regions[k][1] <= stop:
-                first, last, region = regions[k]
-                joined = {v: np.concatenate([p[v] for p in pending]) for v in out}
-                if writer:
-                    for name, values in joined.items():
-                        arrays[name][region] = values[:last - first].reshape([s.stop - s.start for s in region])
-                    (markers / f"{k}.done").touch()
-                pending = [{v: a[last - first:] for v, a in joined.items()}]
-                k = next(queue, None)
-            finished += stop - start
-            if on_chunk is not None:
-                on_chunk(finished, total)
+    tasks = [task(*regions[k][:2], str(partial), regions[k][2]) for k in todo]
+    for k, stored, _ in zip(todo, tasks, _run(tasks, workers)):
+        if writer:
+            (markers / f"{k}.done").touch()
+        finished += stored.stop - stored.start
+        if on_chunk is not None:
+            on_chunk(finished, total)
     if writer:
         with warnings.catch_warnings():
             # xarray opens a store fastest from consolidated metadata; zarr warns that v3 has
@@ -326,14 +362,3 @@ def _code_fingerprint() -> str:
     for source in sorted(Path(__file__).parent.glob("*.py")):
         digest.update(source.read_bytes())
     return digest.hexdigest()
-
-
-def _runs(indices: list) -> list:
-    """Split sorted integers into runs of consecutive ones."""
-    runs = []
-    for k in indices:
-        if runs and runs[-1][-1] == k - 1:
-            runs[-1].append(k)
-        else:
-            runs.append([k])
-    return runs

@@ -4,22 +4,25 @@ On a CPU host the devices of one process share one XLA thread pool, and XLA also
 each loop of every program over that pool: on the 2-core machine of the benchmarks, one
 device ran the chunk function at ~207,000 points/s using 1.6 cores, two devices at
 ~217,000. A process pinned to one core sees one schedulable CPU, so XLA compiles it
-single-threaded code, and one such process per core runs a large sweep ~15–25 % faster
-than in-process sharding (warm, measured on 10^6–3·10^6 points; `benchmarks/run.py`
-records both). Starting them costs a few seconds, so sweeps use them from 2^20 points.
+single-threaded code, and one such process per core runs a large sweep faster than
+in-process sharding (`benchmarks/run.py` records both). Starting them costs a few
+seconds, so sweeps use them from 2^20 points.
 
-Each worker runs the same compiled program on the same padded chunks as a one-device
-process (`_batch.evaluate_chunk`), so the results are identical, bit for bit, to an
-in-process run on any number of devices.
+A worker runs tasks: picklable callables (`_sweep._Points`) that build their own inputs
+from the grid, evaluate them with the same compiled program on the same padded chunks as
+a one-device process (`_batch.evaluate_range`), so the results are identical, bit for
+bit, to an in-process run on any number of devices, and either return the outputs or
+write them into a Zarr store themselves. The parent only hands out tasks: when it also
+built the inputs, received every output through a pipe and wrote the store, it spent
+~1.9 µs of CPU a point against the workers' ~5 µs, and a 2·10^6-point sweep to .zarr ran
+at ~235,000 points/s; with the workers writing, ~300,000–370,000 (parent: ~0.25 s in all).
 
 The workers are `python -c` children (a `multiprocessing` pool would re-run the user's
-main script in each) that read pickled chunks on stdin, always draining it so that
-neither side can block the other, and write pickled outputs on stdout. They live until
-the parent exits. Three things keep them busy in a sweep (a 10^7-point sweep on 2 cores
-went from ~180,000 to ~190,000–197,000 points/s): pipes large enough for a whole reply, so
-a worker never waits for the parent to read one; each chunk sent to whichever worker
-finished first, with a reader thread per worker in the parent; and workers niced below
-the parent, which needs ~10 % of a core to feed them and would otherwise wait for one.
+main script in each) that read pickled tasks on stdin, always draining it so that
+neither side can block the other, and write pickled replies on stdout. They live until
+the parent exits. Each task goes to whichever worker is free, with a reader thread per
+worker in the parent; pipes are large enough for a whole reply of an in-memory sweep's
+task; and workers are niced below the parent, so that it never waits for a core.
 """
 
 from __future__ import annotations
@@ -34,14 +37,13 @@ import sys
 import threading
 
 import jax
-import numpy as np
 
 # Below this many points a sweep stays in-process: starting the workers (importing JAX and
 # compiling in each, ~6 s in parallel) would cost more than they save.
 WORKER_MIN_POINTS = 1 << 20
 
 # Pipe capacity: with the default 64 KiB a worker blocked writing each reply until the
-# parent read it, ~25 % of its time in a 2·10^6-point sweep.
+# parent read it, ~25 % of its time in a 2·10^6-point sweep (replies of 2048 points then).
 PIPE_BYTES = 1 << 20
 
 _WORKERS: list = []
@@ -95,8 +97,8 @@ def _start(count: int) -> list:
 
 
 def _enlarge(pipe, size: int = PIPE_BYTES) -> None:
-    """Let `pipe` hold `size` bytes (Linux), so that a worker never waits for the parent to
-    read a reply (~260 KB for 2048 points) before it starts on the next chunk."""
+    """Let `pipe` hold `size` bytes (Linux), so that a worker seldom waits for the parent to
+    read a reply (~4 MB for a task of an in-memory sweep) before it starts on the next."""
     try:
         import fcntl
 
@@ -132,31 +134,31 @@ def _send(worker, message):
     worker.stdin.flush()
 
 
-def evaluate_chunks(pieces, soil, options, workers: int):
-    """`_batch.evaluate_chunk` of each of `pieces` on `workers` processes, in order.
+def run_tasks(tasks, workers: int):
+    """`task()` of each of `tasks` on `workers` processes; the results in order.
 
-    **Arguments:** `pieces`: iterable of chunk inputs (dicts of 1-D NumPy arrays of one
-    length); `soil`, `options`; `workers` >= 1.
+    **Arguments:** `tasks`: iterable of picklable callables without arguments (a task is
+    unpickled in the worker, so its class must be importable from `diffwheel`); `workers`
+    >= 1.
 
-    **Yields:** the outputs of each piece (dicts of NumPy arrays), in the order given. Each
-    piece goes to a worker with fewer than two in flight, so that a worker slowed by the
-    machine never holds the others up; at most 32·`workers` pieces (~8 MB each worker) are
-    sent and not yet yielded, so memory stays bounded.
+    **Yields:** the value of each task, in the order given. Each task goes to a worker
+    with fewer than two in flight, so that a worker slowed by the machine never holds the
+    others up; at most 4·`workers` tasks are sent and not yet yielded, so memory stays
+    bounded. Raises `WorkerError` if a task raises or a worker stops.
     """
     pool = _start(workers)
-    shared = jax.tree.map(np.asarray, (soil, options))
-    owed = {worker: collections.deque() for worker in pool}  # piece numbers, in order
+    owed = {worker: collections.deque() for worker in pool}  # task numbers, in order
     done = {}
-    numbered = enumerate(pieces)
+    numbered = enumerate(tasks)
     sent = following = 0
 
     def feed(worker):
         nonlocal sent
-        while len(owed[worker]) < 2 and sent - following < 32 * workers:
-            k, piece = next(numbered, (None, None))
+        while len(owed[worker]) < 2 and sent - following < 4 * workers:
+            k, task = next(numbered, (None, None))
             if k is None:
                 return
-            _send(worker, (piece, *shared))
+            _send(worker, task)
             owed[worker].append(k)
             sent += 1
 
@@ -184,9 +186,7 @@ def evaluate_chunks(pieces, soil, options, workers: int):
 
 
 def serve() -> None:
-    """A worker's loop: evaluate the chunks read on stdin until EOF."""
-    from ._batch import evaluate_chunk
-
+    """A worker's loop: run the tasks read on stdin until EOF."""
     tasks = queue.Queue()
 
     def read():
@@ -202,9 +202,8 @@ def serve() -> None:
     threading.Thread(target=read, daemon=True).start()
     sink = sys.stdout.buffer
     while (task := tasks.get()) is not None:
-        piece, soil, options = task
         try:
-            reply = (True, {k: np.asarray(v) for k, v in evaluate_chunk(piece, soil, options).items()})
+            reply = (True, task())
         except Exception as error:  # report, and keep serving
             reply = (False, f"{type(error).__name__}: {error}")
         pickle.dump(reply, sink, protocol=pickle.HIGHEST_PROTOCOL)

@@ -181,9 +181,10 @@ def test_worker_failures_are_reported_and_survived(grid):
     from diffwheel import _workers
 
     soil, options = dw.build_inputs({})
-    broken = {"diameter": np.full(CHUNK, 0.3)}  # no width, load, ... : the worker's evaluation fails
+    # A grid without width, load, ...: the worker's evaluation fails.
+    broken = dw._sweep._Points(dw._sweep._Grid({"diameter": np.array([0.3])}), soil, options, CHUNK, 0, 1)
     with pytest.raises(_workers.WorkerError, match="KeyError"):
-        list(_workers.evaluate_chunks([broken], soil, options, 2))
+        list(_workers.run_tasks([broken], 2))
     _workers._WORKERS[0].kill()  # a dead worker is replaced at the next sweep
     _workers._WORKERS[0].wait()
     again = dw.sweep(chunk=CHUNK, workers=2, **GRID)
