@@ -79,8 +79,10 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
     - `store_chunk`: most points in one chunk of the store; an interruption loses at most
       the one being filled.
     - `workers`: 0 evaluates in this process, sharded over its JAX devices; n >= 1 on n
-      worker processes, each pinned to a core with one device (`_workers`: on a CPU host
-      ~15–25 % more points/s than in-process sharding). Default: one per core for
+      worker processes, each pinned to a core with one device, which build their inputs
+      and write their store chunks themselves (`_workers`: on 2 cores a 2·10^6-point
+      sweep to .zarr ran at 310,000–400,000 points/s, in-process at 130,000–220,000,
+      machine permitting). Default: one per core for
       sweeps of 2^20 points or more on one CPU host, else 0. The results are the same
       bit for bit either way.
     - `on_chunk`: optional callback `(done, total)`: once at the start (`done` > 0 when
@@ -336,7 +338,8 @@ def _fill_store(path: Path, coords: dict, attrs: dict, task, chunks: tuple, work
     if on_chunk is not None:
         on_chunk(finished, total)
     todo = [k for k in range(len(regions)) if not done[k]]
-    tasks = [task(*regions[k][:2], str(partial), regions[k][2]) for k in todo]
+    # Absolute: a worker's working directory is the one the parent had when it started it.
+    tasks = [task(*regions[k][:2], str(partial.absolute()), regions[k][2]) for k in todo]
     for k, stored, _ in zip(todo, tasks, _run(tasks, workers)):
         if writer:
             (markers / f"{k}.done").touch()

@@ -177,6 +177,25 @@ def test_worker_processes_give_the_same_bits(tmp_path, capsys):
         assert w.load().identical(p.load())
 
 
+def test_worker_processes_resume_a_store(grid, tmp_path):
+    # The workers write the store's chunks themselves; one is stored, then an interrupt.
+    store = tmp_path / "g.zarr"
+
+    def interrupt(done, total):
+        if done > 0:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        dw.sweep(chunk=CHUNK, store=store, store_chunk=CHUNK, workers=2, on_chunk=interrupt, **GRID)
+    markers = os.listdir(tmp_path / ".g.zarr.partial" / ".diffwheel-progress")
+    assert sorted(markers) == ["0.done", "spec.json"]   # 1 of 4 chunks (the rest were in flight)
+    resumed = []
+    out = dw.sweep(chunk=CHUNK, store=store, store_chunk=CHUNK, workers=2,
+                   on_chunk=lambda done, _: resumed.append(done), **GRID)
+    assert resumed[0] == 6 and resumed[-1] == 24
+    assert out.load().identical(grid)
+
+
 def test_worker_failures_are_reported_and_survived(grid):
     from diffwheel import _workers
 
