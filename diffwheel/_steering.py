@@ -90,8 +90,9 @@ def lever_moment_sum(coefficient, x, half_width, tan_yaw, modulus):
     nodes (XLA's CPU code for a nested sum is ~3x slower). The derivative rule takes the
     derivatives of l·(1 − e^(−l tan β/K)) in closed form, as four sums over y at each θ
     node from one reduction, so that the polynomial exponential is evaluated on the grid
-    twice rather than five times: the gradient of χ costs ~10 % less than with separate
-    sums (and ~25 % less than by differentiating the sum operation by operation).
+    twice rather than five times (the gradient of χ ~10 % cheaper than with separate sums,
+    ~25 % than differentiating the sum operation by operation), one θ node at a time
+    (another ~12 %: the grid never leaves the cache).
 
     **Arguments:** `coefficient` c_k (any unit u) and `x` (m), one shape; `half_width` b
     (m), `tan_yaw` tan β, `modulus` K (m).
@@ -106,15 +107,21 @@ def lever_moment_sum(coefficient, x, half_width, tan_yaw, modulus):
 def _lever_moment_sum_jvp(primals, tangents):
     c, x, b, t, K = primals
     dc, dx, db, dt, dK = tangents
-    s, w, lever, mobilised = _lever_terms(x, b, t, K)
-    # F(l) = l·m(l), m = 1 − e, e = exp(−l t/K): F' = m + l (t/K) e, ∂F/∂t = l² e/K,
-    # ∂F/∂K = −l² e t/K², and l = √((b s)² + x²) moves with x (∂l/∂x = x/l) and b
-    # (∂l/∂b = b s²/l). The tangent is linear in the per-node sums over y of F, F'/l,
-    # F' s²/l and l² e: one reduction of the grid serves the value and every cotangent.
-    remaining = 1.0 - mobilised
-    slope = (mobilised + lever * (t / K) * remaining) / lever
-    integrands = jnp.stack([lever * mobilised, slope, slope * s**2, lever**2 * remaining], axis=-1)
-    f_sum, slope_sum, width_sum, rate_sum = jnp.moveaxis(jnp.sum(integrands * w[:, None], axis=-2), -1, 0)
+
+    def node_sums(x_k):
+        # F(l) = l·m(l), m = 1 − e, e = exp(−l t/K): F' = m + l (t/K) e, ∂F/∂t = l² e/K,
+        # ∂F/∂K = −l² e t/K², and l = √((b s)² + x²) moves with x (∂l/∂x = x/l) and b
+        # (∂l/∂b = b s²/l). The tangent is linear in the sums over y of F, F'/l, F' s²/l
+        # and l² e at each θ node.
+        s, w, lever, mobilised = _lever_terms(x_k, b, t, K)
+        remaining = 1.0 - mobilised
+        slope = (mobilised + lever * (t / K) * remaining) / lever
+        return jnp.sum(jnp.stack([lever * mobilised, slope, slope * s**2, lever**2 * remaining]) * w, axis=-1)
+
+    # One θ node at a time: the y-grid of a node stays in cache (a whole chunk's θ × y grid
+    # of l and F'/l is ~12 MB, which XLA writes out when the four sums share them).
+    sums = jax.lax.map(node_sums, x.reshape(-1)).reshape(x.shape + (4,))
+    f_sum, slope_sum, width_sum, rate_sum = jnp.moveaxis(sums, -1, 0)
     value = b * jnp.sum(c * f_sum)
     tangent = (b * jnp.sum(dc * f_sum + c * x * dx * slope_sum)
                + db * jnp.sum(c * (f_sum + b**2 * width_sum))
