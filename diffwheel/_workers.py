@@ -32,6 +32,7 @@ import collections
 import os
 import pickle
 import queue
+import signal
 import subprocess
 import sys
 import threading
@@ -187,6 +188,8 @@ def run_tasks(tasks, workers: int):
 
 def serve() -> None:
     """A worker's loop: run the tasks read on stdin until EOF."""
+    # Ctrl-C reaches the whole process group: the parent handles it and stops the workers.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     tasks = queue.Queue()
 
     def read():

@@ -23,6 +23,7 @@ from ._sweep import GRID_KEYS, sweep, write_csv, write_netcdf
 from ._workers import WorkerError, default_workers
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
 
 
 class _Parser(argparse.ArgumentParser):
@@ -165,6 +166,7 @@ class _ProgressBar:
     def __init__(self, stream, width: int = 30):
         self.stream, self.width = stream, width
         self.start = self.resumed = self.shown = None
+        self.open = False
 
     def __call__(self, done: int, total: int) -> None:
         now = time.perf_counter()
@@ -173,10 +175,17 @@ class _ProgressBar:
         if done < total and self.shown is not None and now - self.shown < 0.1:
             return
         self.shown = now
+        self.open = done < total
         filled = self.width * done // max(total, 1)
         self.stream.write(f"\rsweep |{'#' * filled}{' ' * (self.width - filled)}| {done}/{total} points, "
-                          f"{now - self.start:.1f} s" + ("\n" if done == total else ""))
+                          f"{now - self.start:.1f} s" + ("" if self.open else "\n"))
         self.stream.flush()
+
+    def close(self) -> None:
+        """End an unfinished bar's line, so that an error message starts on its own."""
+        if self.open:
+            self.stream.write("\n")
+            self.open = False
 
 
 SWEEP_FORMATS = (".nc", ".csv", ".zarr")
@@ -192,9 +201,12 @@ def cmd_sweep(args) -> int:
     grid = {k: parse_range(k, v) for k, v in ranged.items()}
     bar = _ProgressBar(sys.stderr)
     started = time.perf_counter()
-    ds = sweep(soil, options, diameter=args.diameter, width=args.width, load=args.load, slip=args.slip,
-               yaw=np.radians(args.yaw), store=out if out.suffix == ".zarr" else None, chunk=args.chunk,
-               workers=args.workers, on_chunk=bar, **grid)
+    try:
+        ds = sweep(soil, options, diameter=args.diameter, width=args.width, load=args.load, slip=args.slip,
+                   yaw=np.radians(args.yaw), store=out if out.suffix == ".zarr" else None, chunk=args.chunk,
+                   workers=args.workers, on_chunk=bar, **grid)
+    finally:
+        bar.close()
     if out.suffix == ".nc":
         write_netcdf(ds, out)
     elif out.suffix == ".csv":
@@ -423,6 +435,10 @@ def main(argv=None) -> int:
         print(f"diffwheel: error: {err}; a .zarr store keeps its finished chunks (the same command "
               "resumes)", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("diffwheel: interrupted; a .zarr store keeps its finished chunks (the same command resumes)",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         return 0
     except OSError as err:

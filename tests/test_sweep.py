@@ -177,6 +177,27 @@ def test_worker_processes_give_the_same_bits(tmp_path, capsys):
         assert w.load().identical(p.load())
 
 
+def test_cli_interrupt_exits_130_with_one_line_and_keeps_the_store(tmp_path, capsys, monkeypatch):
+    import diffwheel.cli as cli
+
+    real = cli.sweep
+
+    def interrupted(*args, on_chunk, **kwargs):  # Ctrl-C once the first of 3 store chunks is stored
+        def stop(done, total):
+            on_chunk(done, total)
+            if done > 0:
+                raise KeyboardInterrupt
+        return real(*args, on_chunk=stop, store_chunk=4, **kwargs)
+
+    monkeypatch.setattr(cli, "sweep", interrupted)
+    assert main(CLI + ["--out", str(tmp_path / "i.zarr")]) == 130
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert "Traceback" not in err and err.endswith("\n") and lines[-1].startswith("diffwheel: interrupted")
+    assert lines[-2].split("\r")[-1].startswith("sweep |")   # the bar's line, ended before the message
+    assert os.listdir(tmp_path) == [".i.zarr.partial"]
+
+
 def test_worker_processes_resume_a_store(grid, tmp_path):
     # The workers write the store's chunks themselves; one is stored, then an interrupt.
     store = tmp_path / "g.zarr"
