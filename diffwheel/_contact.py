@@ -22,7 +22,7 @@ from ._stress import (
     rolling_shear_displacement,
     shear_stress,
 )
-from ._elementary import sin_cos
+from ._elementary import cos, sin_cos
 
 # Status codes shared by every output that carries one.
 OK, SINKS_PAST_AXLE, NOT_CONVERGED = 0, 1, 2
@@ -66,8 +66,11 @@ def rim_nodes(theta_f, theta_m, theta_r, nodes: int):
 
 def rim_radial_stress(cos_front, theta_f, wheel: Wheel, soil: Soil, options: Options):
     """Radial stress at the `rim_nodes` (front then rear) from the cosines of the front
-    nodes, which are the equivalent angles θe of both regions, Pa."""
-    half = bekker_stress(cos_front - jnp.cos(theta_f), pressure_modulus(wheel, soil, options), soil.n)
+    nodes, which are the equivalent angles θe of both regions, Pa.
+
+    cos θf by the polynomial (`_elementary`): XLA evaluates a per-point factor inside the
+    loop over the nodes, once a node, and its own float64 `cos` is a library call."""
+    half = bekker_stress(cos_front - cos(theta_f), pressure_modulus(wheel, soil, options), soil.n)
     return jnp.concatenate([half, half])
 
 

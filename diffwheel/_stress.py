@@ -68,9 +68,10 @@ def radial_stress(theta, theta_f, theta_m, theta_r, k_eq, n):
 def rolling_shear_displacement(theta, theta_f, slip, radius):
     """Shear displacement of the soil under a rolling rim (Eq. 7), m.
 
-    j(θ) = r[(θf − θ) − (1 − i)(sin θf − sin θ)], for rim angles |θ| <= π/2.
+    j(θ) = r[(θf − θ) − (1 − i)(sin θf − sin θ)], for rim angles |θ| <= π/2; both sines
+    by the polynomial (`_elementary`: XLA evaluates sin θf at every node).
     """
-    return radius * ((theta_f - theta) - (1.0 - slip) * (jnp.sin(theta_f) - _elementary.sin(theta)))
+    return radius * ((theta_f - theta) - (1.0 - slip) * (_elementary.sin(theta_f) - _elementary.sin(theta)))
 
 
 def shear_strength(normal_stress, cohesion, phi):
