@@ -7,8 +7,9 @@ writes benchmarks/results.json (atomically) and prints it. Measured:
 - steady-state points/s of the rolling model alone and of the full χ (rolling +
   steering + indices), compiled, over random feasible points;
 - the cost of the gradient of χ with respect to every input (reverse mode) relative to
-  one forward evaluation of χ, both in calls of the library's chunk size (and, for
-  comparison, in one call over all the points);
+  one forward evaluation of χ, both in calls of the library's chunk size, in a process
+  pinned to one core (and, for comparison, in one call over all the points, and the ratio
+  of wall times in this unpinned process);
 - compile time of the full model's chunk function;
 - peak RSS (the sweep's process and its workers together) and points/s of a 10^7-point
   `diffwheel sweep` to .zarr in a subprocess (10^5 with --quick), including start-up,
@@ -125,10 +126,27 @@ def gradient_ratio(count: int, soil, options, per_call: int = _batch.DEFAULT_CHU
     forward = jit(jax.vmap(chi))
     reverse = jit(jax.vmap(jax.grad(chi)))
     jax.block_until_ready((forward(calls[0]), reverse(calls[0])))
-    t_forward = best_time(lambda: [forward(c) for c in calls])
-    t_reverse = best_time(lambda: [reverse(c) for c in calls])
+    # Alternately, so that the machine's drift meets both alike.
+    times = [(best_time(lambda: [forward(c) for c in calls], repeat=1),
+              best_time(lambda: [reverse(c) for c in calls], repeat=1)) for _ in range(5)]
+    t_forward, t_reverse = (min(t) for t in zip(*times))
     return {"inputs": len(points), "points_per_call": min(per_call, count), "forward_us_per_point": 1e6 * t_forward / count,
             "gradient_us_per_point": 1e6 * t_reverse / count, "gradient_over_forward": t_reverse / t_forward}
+
+
+def gradient_ratio_on_one_core(count: int, per_call: int = _batch.DEFAULT_CHUNK) -> dict:
+    """`gradient_ratio` in a child process pinned to one core with one device: what each
+    evaluation costs, as a sweep worker pays it. (In this process XLA spreads the large
+    fusions of the forward pass over both cores, and much less of the gradient's loops, so
+    that the ratio of wall times, also recorded, is larger.)"""
+    # Pinned before JAX starts, as the sweep workers are (its thread pool reads the CPUs).
+    code = (f"import json, os, sys; os.sched_setaffinity(0, {{{max(os.sched_getaffinity(0))}}}); "
+            f"sys.path.insert(0, {str(HERE)!r}); import run, diffwheel as dw; "
+            f"soil, options = dw.build_inputs({{}}); "
+            f"print(json.dumps(run.gradient_ratio({count}, soil, options, {per_call})))")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=1")
+    child = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return {**json.loads(child.stdout.splitlines()[-1]), "pinned_to_one_core": True}
 
 
 def stage_costs(count: int, soil, options) -> dict:
@@ -275,8 +293,9 @@ def main(argv=None) -> int:
         "compile_seconds": compile_seconds({k: v[:chunk] for k, v in points.items()}, soil, options),
         "full_chi_points_per_second": throughput(_batch.evaluate_chunk, points, soil, options),
         "rolling_points_per_second": throughput(_batch.sharded(rolling_outputs), points, soil, options),
-        "gradient": gradient_ratio(4096 if args.quick else 16384, soil, options),
-        "gradient_one_call": gradient_ratio(4096 if args.quick else 16384, soil, options, per_call=1 << 40),
+        "gradient": gradient_ratio_on_one_core(4096 if args.quick else 16384),
+        "gradient_unpinned": gradient_ratio(4096 if args.quick else 16384, soil, options),
+        "gradient_one_call": gradient_ratio_on_one_core(4096 if args.quick else 16384, per_call=1 << 40),
         "sweep": sweep,
         "sweep_end_to_end_points_per_second_by_workers": placement,
         "scipy": scipy_baseline(20 if args.quick else 200),
