@@ -15,7 +15,7 @@ bit, to an in-process run on any number of devices, and either return the output
 write them into a Zarr store themselves. The parent only hands out tasks: when it also
 built the inputs, received every output through a pipe and wrote the store, it spent
 ~1.9 µs of CPU a point against the workers' ~5 µs, and a 2·10^6-point sweep to .zarr ran
-at ~235,000 points/s; with the workers writing, ~300,000–370,000 (parent: ~0.25 s in all).
+at ~235,000 points/s; with the workers writing, 260,000–400,000 (parent: ~0.25 s in all).
 
 The workers are `python -c` children (a `multiprocessing` pool would re-run the user's
 main script in each) that read pickled tasks on stdin, always draining it so that
