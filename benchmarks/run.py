@@ -110,8 +110,9 @@ def gradient_ratio(count: int, soil, options, per_call: int = _batch.DEFAULT_CHU
     over `count` points in calls of `per_call` points.
 
     Every batched path of the library evaluates in chunks of `_batch.DEFAULT_CHUNK`; the
-    reverse pass keeps θ × y grids of the rim-shear moment per point, so much larger calls
-    run from main memory and cost more per point (the JSON records one call of 16,384 too).
+    reverse pass keeps the forward pass's per-node arrays for its transpose, so much larger
+    calls run from main memory and cost more per point (the JSON records one call of
+    16,384 too).
     """
     points = random_points(count, seed=1)
     for key in _batch.SOIL_INPUTS:

@@ -21,8 +21,10 @@ The workers are `python -c` children (a `multiprocessing` pool would re-run the 
 main script in each) that read pickled tasks on stdin, always draining it so that
 neither side can block the other, and write pickled replies on stdout. They live until
 the parent exits. Each task goes to whichever worker is free, with a reader thread per
-worker in the parent; pipes are large enough for a whole reply of an in-memory sweep's
-task; and workers are niced below the parent, so that it never waits for a core.
+worker in the parent, which reads a reply as soon as it comes; pipes of 1 MiB, so that
+a worker's write seldom waits for that reader (an in-memory sweep's reply is ~4 MB, a
+store task's a few bytes); and workers are niced below the parent, so that it never waits
+for a core.
 """
 
 from __future__ import annotations
