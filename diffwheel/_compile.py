@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _jax  # noqa: F401  (float64 and the compilation cache, before any computation)
+from ._traces import TracedFunction, storable
 
 _NO_YNN = {"xla_cpu_experimental_ynn_fusion_type": ""}
 
@@ -31,7 +32,9 @@ def compiler_options() -> dict:
 
 def jit(fun=None, **kwargs):
     """`jax.jit(fun, **kwargs)` compiled with `compiler_options()`; usable as a decorator,
-    with or without arguments.
+    with or without arguments. For diffwheel's own functions without static arguments,
+    a call at concrete inputs runs the program traced once and stored on disk
+    (`_traces`), so that a new process does not trace the model again.
 
     The `jax.jit` object is made at the first call, not here: probing the options starts
     the JAX backend, which must wait until the user has chosen devices (`XLA_FLAGS`,
@@ -45,7 +48,8 @@ def jit(fun=None, **kwargs):
     def call(*args, **kw):
         nonlocal compiled
         if compiled is None:
-            compiled = jax.jit(fun, compiler_options=compiler_options(), **kwargs)
+            jitted = jax.jit(fun, compiler_options=compiler_options(), **kwargs)
+            compiled = TracedFunction(fun, jitted, compiler_options()) if storable(fun) and not kwargs else jitted
         return compiled(*args, **kw)
 
     return call

@@ -20,6 +20,9 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 CACHE_ENV = "DIFFWHEEL_CACHE_DIR"
+# The folder of the cache `_enable_cache` switched on (None if off or not usable), where
+# the stored traces (`_traces`) go too.
+enabled_directory: str | None = None
 
 
 def cache_directory() -> str | None:
@@ -47,6 +50,7 @@ def _usable(path: str) -> str | None:
 
 
 def _enable_cache() -> None:
+    global enabled_directory
     if jax.config.jax_compilation_cache_dir:
         return
     path = cache_directory()
@@ -58,6 +62,7 @@ def _enable_cache() -> None:
               f"(set {CACHE_ENV} to another folder, or to '' to switch the cache off)", file=sys.stderr)
         return
     jax.config.update("jax_compilation_cache_dir", path)
+    enabled_directory = path
     # Every program, however quick to compile: the command line compiles many small ones.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 

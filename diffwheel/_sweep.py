@@ -16,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import hashlib
 import json
 import math
 import os
@@ -48,6 +47,7 @@ from ._params import (
     check_value,
     soil_preset,
 )
+from ._traces import code_fingerprint
 from ._version import __version__
 from ._workers import default_workers, run_tasks, usable_cores
 
@@ -467,7 +467,7 @@ def _fill_locked_store(path, coords, attrs, task, chunks, workers, on_chunk, res
     block = store_chunks(shape, chunks[1])
     regions = list(_regions(shape, block))
     spec = json.dumps({"coords": {k: v.tolist() for k, v in coords.items()}, "attrs": _dataset_attributes(attrs),
-                       "chunks": chunks, "code": _code_fingerprint()}, sort_keys=True)
+                       "chunks": chunks, "code": code_fingerprint()}, sort_keys=True)
     done = np.zeros(len(regions), dtype=bool)
     if writer:
         group, why = (None, None) if not os.path.lexists(partial) else _open_partial(partial, spec, shape, block)
@@ -522,10 +522,3 @@ def _fill_locked_store(path, coords, attrs, task, chunks, workers, on_chunk, res
         shutil.rmtree(path / _PROGRESS)
 
 
-def _code_fingerprint() -> str:
-    """Hash of the package's source and the JAX version: results computed by other code
-    (even in the last bit) are not mixed into a store."""
-    digest = hashlib.sha256(jax.__version__.encode())
-    for source in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(source.read_bytes())
-    return digest.hexdigest()

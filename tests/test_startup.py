@@ -3,6 +3,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -12,8 +13,8 @@ POINT = ["evaluate", "--diameter", "0.3", "--width", "0.15", "--load", "49", "--
 HEAVY = ("xarray", "zarr", "pandas", "netCDF4", "matplotlib")
 
 
-def run(args, cache, **kw):
-    env = dict(os.environ, DIFFWHEEL_CACHE_DIR=str(cache))
+def run(args, cache, env_extra=None, **kw):
+    env = dict(os.environ, DIFFWHEEL_CACHE_DIR=str(cache), **(env_extra or {}))
     return subprocess.run([sys.executable, "-m", "diffwheel", *args], capture_output=True, text=True, env=env, **kw)
 
 
@@ -36,13 +37,46 @@ def test_a_second_process_reuses_the_compiled_programs_and_answers_the_same(tmp_
 
 def test_a_damaged_cache_costs_a_warning_never_the_answer(tmp_path):
     first = run(POINT, tmp_path)
-    for entry in os.listdir(tmp_path):
-        (tmp_path / entry).write_bytes(b"not a compiled program")
+    for entry in tmp_path.iterdir():
+        if entry.is_file():
+            entry.write_bytes(b"not a compiled program")
     again = run(POINT, tmp_path)
     assert again.returncode == 0 and json.loads(again.stdout) == json.loads(first.stdout)
     assert "Traceback" not in again.stderr
     assert all(line.startswith("diffwheel: warning: ") for line in again.stderr.splitlines())
     assert sum("compilation cache" in line for line in again.stderr.splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def stored(tmp_path_factory):
+    """A cache filled by one `evaluate` process, and the outputs of that and of a second one."""
+    cache = tmp_path_factory.mktemp("stored")
+    env = {"JAX_LOG_COMPILES": "1"}
+    return cache, run(POINT, cache, env_extra=env), run(POINT, cache, env_extra=env)
+
+
+def test_a_second_process_runs_the_stored_trace_and_answers_the_same_bits(stored):
+    _, first, second = stored
+    assert first.returncode == 0 and second.returncode == 0
+    assert "Finished tracing _model_export" in first.stderr  # the model traced and stored once ...
+    assert "Finished tracing _model_export" not in second.stderr and "_model" in second.stderr  # ... then loaded
+    assert second.stdout == first.stdout
+    # Without a cache the same stored-program path runs: the same bits.
+    assert run(POINT, "").stdout == first.stdout
+
+
+def test_a_damaged_stored_trace_is_one_warning_line_and_is_replaced(stored, tmp_path):
+    cache, first, _ = stored
+    shutil.copytree(cache, tmp_path, dirs_exist_ok=True)
+    traces = list((tmp_path / "traces").iterdir())
+    assert traces
+    for entry in traces:
+        entry.write_bytes(b"not a trace")
+    again = run(POINT, tmp_path)
+    assert again.returncode == 0 and again.stdout == first.stdout and "Traceback" not in again.stderr
+    assert sum("stored trace" in line and line.startswith("diffwheel: warning: ")
+               for line in again.stderr.splitlines()) == 1
+    assert "stored trace" not in run(POINT, tmp_path).stderr  # the entry was written anew
 
 
 def test_an_unusable_cache_directory_is_one_warning_line(tmp_path):
