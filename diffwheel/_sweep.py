@@ -6,6 +6,11 @@ they are evaluated in chunks by `_batch.evaluate_range` (jit + vmap, sharded ove
 JAX device), so memory is O(chunk) plus the results — and O(chunk) alone when the
 results go to a Zarr store chunk by chunk, where an interrupted sweep resumes.
 
+Large sweeps run on Dask (`_dask`): a local cluster of one worker process per core, or
+an existing cluster at a scheduler's address; each task evaluates one store chunk (or one
+piece of an in-memory sweep) and writes it itself, so the results are identical, bit for
+bit, whatever the worker count.
+
 Coordinates use the names and units of the command line: `diameter`, `width` (m),
 `load` (N), `slip` (1), `yaw` (rad), and the `--set` keys, so `phi_deg` and
 `theta_r_deg` are in degrees. Each variable's `units` attribute says so.
@@ -31,7 +36,6 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 import zarr
-from jax.experimental import multihost_utils
 from zarr.codecs import BloscCodec
 
 from ._batch import DEFAULT_CHUNK, OPERATING_INPUTS, OUTPUT_KEYS, OUTPUT_UNITS, chunk_size, collect, evaluate_range
@@ -49,7 +53,6 @@ from ._params import (
     soil_preset,
 )
 from ._version import __version__
-from ._workers import default_workers, run_tasks, usable_cores
 
 # Numeric `--set` keys: the soil and option parameters a sweep can vary point by point
 # (the others, such as the laws, change the compiled model: one value a sweep).
@@ -68,12 +71,78 @@ _PROGRESS = ".diffwheel-progress"  # completed-chunk markers inside a partial st
 # Compiled calls in one task of an in-memory sweep: enough that a task's overhead is small,
 # few enough that a worker's reply (every output of the task's points) stays small.
 _TASK_PIECES = 16
+# Below this many points a sweep stays in-process by default: starting a local cluster
+# (importing JAX in each worker and loading its compiled programs) costs seconds.
+WORKER_MIN_POINTS = 1 << 20
+
+
+class WorkerError(RuntimeError):
+    """A sweep's task failed on a Dask worker; the message says why."""
+
+
+def usable_cores() -> list:
+    """The CPUs this process may run on."""
+    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(os.cpu_count()))
+
+
+def default_workers(total: int) -> int:
+    """Local worker processes for a sweep of `total` points: one per usable core on a CPU
+    host from `WORKER_MIN_POINTS` points, else 0 (in-process)."""
+    cores = usable_cores()
+    if len(cores) < 2 or total < WORKER_MIN_POINTS or jax.default_backend() != "cpu":
+        return 0
+    return len(cores)
+
+
+def check_workers(workers, scheduler) -> None:
+    """Raise `ParameterError` unless `workers` (None or 0..cores) and `scheduler` (None, an
+    address, or a `distributed.Client`) are a valid choice of where a sweep runs."""
+    cores = len(usable_cores())
+    if workers is not None and not (isinstance(workers, int) and 0 <= workers <= cores):
+        raise ParameterError(f"workers must be a whole number in [0, {cores}] (one per usable core), got {workers!r}")
+    if workers is not None and scheduler is not None:
+        raise ParameterError("give workers or scheduler, not both (a scheduler's cluster has its own workers)")
+    if isinstance(scheduler, str) and not scheduler.strip():
+        raise ParameterError("scheduler must be the address of a Dask scheduler (e.g. tcp://host:8786), got ''")
+
+
+@contextlib.contextmanager
+def sweep_client(total: int, workers: int | None = None, scheduler=None):
+    """Where a sweep of `total` points runs, for the `with` block: a `distributed.Client`,
+    or None for this process.
+
+    **Arguments:** `total` points; `workers`, `scheduler` as in `sweep`.
+
+    **Returns:** (yields) None in-process (`workers` 0, or by default a sweep below
+    `WORKER_MIN_POINTS` or on one core); else a client of the cluster at `scheduler`, or
+    of a local cluster of `workers` (default one per core) pinned worker processes, started
+    for the block and stopped after it.
+    """
+    check_workers(workers, scheduler)
+    workers = default_workers(total) if workers is None and scheduler is None else workers
+    if scheduler is None and not workers:
+        yield None
+        return
+    from . import _dask  # only here: distributed is slow to import, and small sweeps never need it
+
+    with _dask.client(workers, scheduler, cores=usable_cores()) as client:
+        yield client
+
+
+def sweep_devices(client) -> int:
+    """Evaluations a sweep runs at once on `client` (`sweep_client`): this process's JAX
+    devices, or the threads of the cluster's workers."""
+    if client is None:
+        return jax.device_count()
+    from . import _dask
+
+    return _dask.worker_threads(client)
 
 
 def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diameter, width, load, slip,
           yaw=math.radians(DEFAULT_YAW_DEG), store=None, chunk: int = DEFAULT_CHUNK,
-          store_chunk: int = STORE_CHUNK, workers: int | None = None, on_chunk=None, overwrite: bool = False,
-          restart: bool = False, sources: dict | None = None, **parameters) -> xr.Dataset:
+          store_chunk: int = STORE_CHUNK, workers: int | None = None, scheduler=None, on_chunk=None,
+          overwrite: bool = False, restart: bool = False, sources: dict | None = None, **parameters) -> xr.Dataset:
     """The model at every point of a grid; infeasible points are flagged, never raised.
 
     Every input given is a dimension of the result, in the order diameter, width, load,
@@ -98,13 +167,16 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
     - `chunk`: points per device per compiled call; memory is O(chunk). Results depend
       on it in the last bit (XLA compiles each length differently), never on the device
       or worker count.
-    - `store_chunk`: most points in one chunk of the store; an interruption loses at most
-      the one being filled.
-    - `workers`: 0 evaluates in this process, sharded over its JAX devices; n >= 1 on n
-      worker processes, each pinned to a core with one device, which build their inputs
-      and write their store chunks themselves (`_workers`), at most one per usable core.
-      Default: one per core for sweeps of 2^20 points or more on one CPU host, else 0.
-      The results are the same bit for bit either way.
+    - `store_chunk`: most points in one chunk of the store, which is one task on a
+      cluster; an interruption loses at most the chunks in flight.
+    - `workers`: 0 evaluates in this process, sharded over its JAX devices; n >= 1 on a
+      local Dask cluster of n worker processes (at most one per usable core), each pinned
+      to a core with one device, which build their inputs and write their store chunks
+      themselves. Default: one per core for sweeps of `WORKER_MIN_POINTS` (2^20) points or
+      more on a CPU host, else 0. The results are the same bit for bit either way.
+    - `scheduler`: run on an existing Dask cluster instead: its scheduler's address
+      (`tcp://host:8786`) or a `distributed.Client`. Its workers must import this version
+      of diffwheel, and with `store` see the store's folder at the same path.
     - `sources`: optional `{key: source}` of the soil and option values (`input_sources`
       of `resolve_inputs`); those of the fixed inputs become the attribute
       `input_sources` (a JSON object).
@@ -121,11 +193,7 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
     for name, value in (("chunk", chunk), ("store_chunk", store_chunk)):
         if not (isinstance(value, int) and value >= 1):
             raise ParameterError(f"{name} must be a whole number >= 1, got {value!r}")
-    cores = len(usable_cores())
-    if workers is not None and not (isinstance(workers, int) and 0 <= workers <= cores):
-        raise ParameterError(f"workers must be a whole number in [0, {cores}] (one per usable core), got {workers!r}")
-    if workers and jax.process_count() > 1:
-        raise ParameterError("workers must be 0 under jax.distributed (the processes share the sweep already)")
+    check_workers(workers, scheduler)
     soil = soil_preset(soil) if isinstance(soil, str) else soil
     coords = grid_coordinates(soil, dict(diameter=diameter, width=width, load=load, slip=slip, yaw=yaw,
                                          **parameters))
@@ -138,19 +206,21 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
         store = check_output(store, "store", kind="store", suffixes=(".zarr",), overwrite=overwrite,
                              replaceable=is_sweep_store)
     check_room(total, None if store is None else store.suffix, Path(store or ".").absolute().parent)
-    workers = default_workers(total) if workers is None else workers
-    size = chunk_size(total, chunk, devices=1 if workers else None)
+    # Points per device per call: the same in every process, whatever its device count.
+    per_device = chunk_size(total, chunk, devices=1)
     # Soil and options travel to the workers with every task: as NumPy, not device arrays.
-    task = functools.partial(_Points, _Grid(coords), *jax.tree.map(np.asarray, (soil, options)), size)
-    if store is not None:
-        _fill_store(store, coords, attrs, task, (chunk, store_chunk), workers, on_chunk, restart)
-        return xr.open_zarr(store, chunks=None)
-    if on_chunk is not None:
-        on_chunk(0, total)
-    tasks = [task(a, min(a + _TASK_PIECES * size, total)) for a in range(0, total, _TASK_PIECES * size)]
-    done = zip(tasks, _run(tasks, workers))
-    results = collect(((t.start, t.stop, out) for t, out in done), 0, total, on_chunk)
-    return _dataset(coords, {k: v.reshape(shape) for k, v in results.items()}, attrs)
+    task = functools.partial(_Points, _Grid(coords), *jax.tree.map(np.asarray, (soil, options)), per_device)
+    with sweep_client(total, workers, scheduler) as client:
+        if store is not None:
+            _fill_store(store, coords, attrs, task, (chunk, store_chunk), client, on_chunk, restart)
+            return xr.open_zarr(store, chunks=None)
+        if on_chunk is not None:
+            on_chunk(0, total)
+        step = _TASK_PIECES * per_device * jax.device_count()
+        tasks = [task(a, min(a + step, total)) for a in range(0, total, step)]
+        done = _progress(_run(tasks, client), 0, total, on_chunk)
+        results = collect(((t.start, t.stop, out) for t, out in done), 0, total)
+        return _dataset(coords, {k: v.reshape(shape) for k, v in results.items()}, attrs)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,40 +238,59 @@ class _Grid:
 
 @dataclasses.dataclass(frozen=True)
 class _Points:
-    """A sweep's unit of work, run in this process or sent to a worker: the outputs of
-    points start..stop-1 of `grid` (`evaluate_range`, `size` points a call).
+    """A sweep's unit of work, run in this process or on a Dask worker: the outputs of
+    points start..stop-1 of `grid` (`evaluate_range`, `per_device` points a call on each
+    of the process's devices).
 
     With `store`, the points are one whole chunk of that Zarr store, at `region`: they are
-    written there (by process 0 under `jax.distributed`) and only their checksums are
-    returned (`chunk_checksums`), so that neither the outputs nor their compression pass
-    through the parent process.
+    written there, then their checksums (`chunk_checksums`) into the file `marker`, and
+    nothing is returned, so that neither the outputs nor their compression pass through
+    the client. Written twice (a task rerun after its worker died), a chunk holds the
+    same bits.
     """
 
     grid: _Grid
     soil: Soil
     options: Options
-    size: int
+    per_device: int
     start: int
     stop: int
     store: str | None = None
     region: tuple | None = None
+    marker: str | None = None
 
     def __call__(self):
-        out = collect(evaluate_range(self.grid, self.start, self.stop, self.soil, self.options, self.size),
+        size = self.per_device * jax.device_count()
+        out = collect(evaluate_range(self.grid, self.start, self.stop, self.soil, self.options, size),
                       self.start, self.stop)
         if self.store is None:
             return out
-        if jax.process_index() == 0:
-            arrays = zarr.open_group(self.store, mode="r+")
-            block = [s.stop - s.start for s in self.region]
-            for name, values in out.items():
-                arrays[name][self.region] = values.reshape(block)
-        return chunk_checksums(out)
+        arrays = zarr.open_group(self.store, mode="r+")
+        block = [s.stop - s.start for s in self.region]
+        for name, values in out.items():
+            arrays[name][self.region] = values.reshape(block)
+        write_text(self.marker, json.dumps(chunk_checksums(out)))  # last: the chunk counts as stored
+        return None
 
 
-def _run(tasks: list, workers: int):
-    """The value of each of `tasks`, in order: here, or on `workers` processes."""
-    return run_tasks(tasks, workers) if workers else (task() for task in tasks)
+def _run(tasks: list, client):
+    """`(task, task())` for each of `tasks`: here in order (`client` None), or on the Dask
+    cluster of `client` as they finish."""
+    if client is None:
+        return ((task, task()) for task in tasks)
+    from . import _dask
+
+    return _dask.run(client, tasks)
+
+
+def _progress(pairs, done: int, total: int, on_chunk):
+    """The `(task, value)` pairs of `_run`, calling `on_chunk(points done, total)` after the
+    consumer has taken each (`done` points were done before the first)."""
+    for task, value in pairs:
+        done += task.stop - task.start
+        yield task, value
+        if on_chunk is not None:
+            on_chunk(done, total)
 
 
 def grid_coordinates(soil: Soil, given: dict) -> dict:
@@ -269,10 +358,9 @@ def _dataset(coords: dict, results: dict, attrs: dict) -> xr.Dataset:
 
 def write_netcdf(ds: xr.Dataset, path: str | Path, overwrite: bool = False) -> None:
     """Write a sweep to NetCDF-4 atomically; an existing file is replaced only with `overwrite`."""
-    if jax.process_index() == 0:
-        check_output(path, "path", overwrite=overwrite)
-        with atomic_path(path) as tmp:
-            ds.to_netcdf(tmp, engine="netcdf4")
+    check_output(path, "path", overwrite=overwrite)
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp, engine="netcdf4")
 
 
 SWEEP_FORMATS = (".nc", ".csv", ".zarr")
@@ -304,8 +392,6 @@ def write_csv(ds: xr.Dataset, path: str | Path, rows: int = 1 << 16, overwrite: 
     Columns: the coordinates in dimension order, every output, then status. Floats are
     written in their shortest exact form, NaN as `nan`. Memory is O(rows).
     """
-    if jax.process_index() != 0:
-        return
     check_output(path, "path", overwrite=overwrite)
     check_output(csv_sidecar(path), "path", overwrite=overwrite)
     dims, shape = ds.status.dims, ds.status.shape
@@ -440,76 +526,39 @@ def _open_partial(partial: Path, spec: str, shape: tuple, block: tuple):
     return group, None
 
 
-def _fill_store(path: Path, coords: dict, attrs: dict, task, chunks: tuple, workers: int, on_chunk,
+def _fill_store(path: Path, coords: dict, attrs: dict, task, chunks: tuple, client, on_chunk,
                 restart: bool) -> None:
     """Evaluate the store chunks `path` lacks into `.NAME.partial`, then move it onto `path`.
 
-    `task(start, stop, store, region)` is the `_Points` that computes and stores one
-    chunk; `chunks` is `(chunk, store_chunk)` of `sweep`; `workers`, `restart` as there.
+    `task(start, stop, store, region, marker)` is the `_Points` that computes and stores
+    one chunk; `chunks` is `(chunk, store_chunk)` of `sweep`; `client` is where the tasks
+    run (`sweep_client`); `restart` as in `sweep`.
 
     A chunk counts as stored once every variable's part of it is written and its marker
-    file, holding the checksums of what was written, exists: an interruption anywhere
-    loses at most the chunks in flight, and a resume recomputes every chunk whose stored
-    values no longer match their checksums (a deleted or damaged chunk file). One process
-    writes a store at a time (`.NAME.lock`).
+    file, holding the checksums of what was written, exists (both written by the task):
+    an interruption anywhere loses at most the chunks in flight, and a resume recomputes
+    every chunk whose stored values no longer match their checksums (a deleted or damaged
+    chunk file). One process writes a store at a time (`.NAME.lock`).
     """
-    writer = jax.process_index() == 0
-    lock = exclusive_lock(path.with_name(f".{path.name}.lock"), str(path)) if writer else contextlib.nullcontext()
-    with lock:
-        _fill_locked_store(path, coords, attrs, task, chunks, workers, on_chunk, restart, writer)
-    multihost_utils.sync_global_devices("diffwheel sweep store complete")
-
-
-def _fill_locked_store(path, coords, attrs, task, chunks, workers, on_chunk, restart, writer) -> None:
-    partial = path.with_name(f".{path.name}.partial")
-    markers = partial / _PROGRESS
-    shape = tuple(len(v) for v in coords.values())
-    block = store_chunks(shape, chunks[1])
-    regions = list(_regions(shape, block))
-    spec = json.dumps({"coords": {k: v.tolist() for k, v in coords.items()}, "attrs": _dataset_attributes(attrs),
-                       "chunks": chunks, "code": _code_fingerprint()}, sort_keys=True)
-    done = np.zeros(len(regions), dtype=bool)
-    if writer:
-        group, why = (None, None) if not os.path.lexists(partial) else _open_partial(partial, spec, shape, block)
-        if why is not None and not restart:
-            raise ParameterError(f"{path}: the partial store {partial.name} beside it cannot be resumed: {why}; "
-                                 "--restart (restart=True) discards it and starts afresh")
-        if restart and os.path.lexists(partial):
-            group = None
-            shutil.rmtree(partial) if partial.is_dir() and not partial.is_symlink() else partial.unlink()
-        if group is None:
-            _create_store(partial, coords, attrs, block)
-            markers.mkdir()
-            write_text(markers / "spec.json", spec)  # last: the store is ready to resume
-        else:
-            lost = 0
-            for k, (_, _, region) in enumerate(regions):
-                marker = markers / f"{k}.done"
-                if marker.is_file():
-                    try:
-                        done[k] = json.loads(marker.read_text()) == _stored_checksums(group, region)
-                    except ValueError:
-                        pass
-                    lost += not done[k]
-            if lost:
-                warnings.warn(f"{path}: {lost} stored chunk(s) of the partial store were missing or damaged; "
-                              "recomputing them", stacklevel=4)
-    # Every process must run the same chunks: process 0's markers decide.
-    done = multihost_utils.broadcast_one_to_all(done)
-    total = math.prod(shape)
-    finished = sum(stop - start for (start, stop, _), d in zip(regions, done) if d)
-    if on_chunk is not None:
-        on_chunk(finished, total)
-    todo = [k for k in range(len(regions)) if not done[k]]
-    # Absolute: a worker's working directory is the one the parent had when it started it.
-    tasks = [task(*regions[k][:2], str(partial.absolute()), regions[k][2]) for k in todo]
-    for k, stored, checksums in zip(todo, tasks, _run(tasks, workers)):
-        if writer:
-            write_text(markers / f"{k}.done", json.dumps(checksums))
-        finished += stored.stop - stored.start
+    with exclusive_lock(path.with_name(f".{path.name}.lock"), str(path)):
+        partial = path.with_name(f".{path.name}.partial")
+        shape = tuple(len(v) for v in coords.values())
+        block = store_chunks(shape, chunks[1])
+        regions = list(_regions(shape, block))
+        spec = json.dumps({"coords": {k: v.tolist() for k, v in coords.items()},
+                           "attrs": _dataset_attributes(attrs), "chunks": chunks, "code": _code_fingerprint()},
+                          sort_keys=True)
+        done = _resumable_chunks(path, partial, spec, coords, attrs, block, regions, restart)
+        total = math.prod(shape)
+        finished = sum(stop - start for (start, stop, _), d in zip(regions, done) if d)
         if on_chunk is not None:
             on_chunk(finished, total)
-    if writer:
+        # Absolute: a worker's working directory is not the client's.
+        markers = (partial / _PROGRESS).absolute()
+        tasks = [task(start, stop, str(partial.absolute()), region, str(markers / f"{k}.done"))
+                 for k, ((start, stop, region), d) in enumerate(zip(regions, done)) if not d]
+        for _ in _progress(_run(tasks, client), finished, total, on_chunk):
+            pass
         if np.any(zarr.open_array(partial / "status", mode="r")[...] == STATUS_FILL):
             raise RuntimeError(f"{path}: points are missing from the finished store; --restart recomputes it")
         with warnings.catch_warnings():
@@ -520,6 +569,41 @@ def _fill_locked_store(path, coords, attrs, task, chunks, workers, on_chunk, res
             zarr.consolidate_metadata(partial)
         replace_path(partial, path, is_sweep_store)
         shutil.rmtree(path / _PROGRESS)
+
+
+def _resumable_chunks(path: Path, partial: Path, spec: str, coords: dict, attrs: dict, block: tuple,
+                      regions: list, restart: bool) -> np.ndarray:
+    """Which chunks of `regions` the partial store `partial` of the sweep `spec` holds,
+    verified, after creating it afresh where there is none (or with `restart`); a
+    `ParameterError` if it cannot be resumed."""
+    shape = tuple(len(v) for v in coords.values())
+    markers = partial / _PROGRESS
+    done = np.zeros(len(regions), dtype=bool)
+    group, why = (None, None) if not os.path.lexists(partial) else _open_partial(partial, spec, shape, block)
+    if why is not None and not restart:
+        raise ParameterError(f"{path}: the partial store {partial.name} beside it cannot be resumed: {why}; "
+                             "--restart (restart=True) discards it and starts afresh")
+    if restart and os.path.lexists(partial):
+        group = None
+        shutil.rmtree(partial) if partial.is_dir() and not partial.is_symlink() else partial.unlink()
+    if group is None:
+        _create_store(partial, coords, attrs, block)
+        markers.mkdir()
+        write_text(markers / "spec.json", spec)  # last: the store is ready to resume
+        return done
+    lost = 0
+    for k, (_, _, region) in enumerate(regions):
+        marker = markers / f"{k}.done"
+        if marker.is_file():
+            try:
+                done[k] = json.loads(marker.read_text()) == _stored_checksums(group, region)
+            except ValueError:
+                pass
+            lost += not done[k]
+    if lost:
+        warnings.warn(f"{path}: {lost} stored chunk(s) of the partial store were missing or damaged; "
+                      "recomputing them", stacklevel=4)
+    return done
 
 
 def _code_fingerprint() -> str:

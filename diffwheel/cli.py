@@ -14,7 +14,6 @@ import time
 import warnings
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from ._batch import DEFAULT_CHUNK
@@ -35,7 +34,6 @@ from ._params import (
     resolve_inputs,
 )
 from ._registry import DIMENSIONLESS, display_unit
-from ._workers import WorkerError, default_workers
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
@@ -251,7 +249,17 @@ class _ProgressBar:
 
 def cmd_sweep(args) -> int:
     # Here, not at the top: xarray, pandas and zarr are slow to import and only sweeps need them.
-    from ._sweep import check_room, check_sweep_output, sweep, write_csv, write_netcdf
+    from ._sweep import (
+        WorkerError,
+        check_room,
+        check_sweep_output,
+        check_workers,
+        sweep,
+        sweep_client,
+        sweep_devices,
+        write_csv,
+        write_netcdf,
+    )
 
     out = check_sweep_output(args.out, "--out", args.overwrite)
     store = out.suffix.lower() == ".zarr"
@@ -263,13 +271,22 @@ def cmd_sweep(args) -> int:
     grid = {k: parse_range(k, v) for k, v in ranged.items()}
     sizes = [np.size(v) for v in (args.diameter, args.width, args.load, args.slip, args.yaw, *grid.values())]
     check_room(math.prod(sizes), out.suffix.lower(), out.absolute().parent)
+    check_workers(args.workers, args.scheduler)
     bar = _ProgressBar(sys.stderr)
     started = time.perf_counter()
     try:
-        ds = sweep(soil, options, diameter=args.diameter, width=args.width, load=args.load, slip=args.slip,
-                   yaw=np.radians(args.yaw), store=out if store else None, chunk=args.chunk,
-                   workers=args.workers, on_chunk=bar, overwrite=args.overwrite, restart=args.restart,
-                   sources=input_sources(inputs), **grid)
+        # The cluster is opened here, so that the summary can count its workers.
+        with sweep_client(math.prod(sizes), args.workers, args.scheduler) as client:
+            devices = sweep_devices(client)
+            ds = sweep(soil, options, diameter=args.diameter, width=args.width, load=args.load, slip=args.slip,
+                       yaw=np.radians(args.yaw), store=out if store else None, chunk=args.chunk,
+                       workers=0 if client is None else None, scheduler=client, on_chunk=bar,
+                       overwrite=args.overwrite, restart=args.restart, sources=input_sources(inputs), **grid)
+    except WorkerError as err:
+        bar.close()
+        print(f"diffwheel: error: {one_line(err)}; a .zarr store keeps its finished chunks (the same command "
+              "resumes)", file=sys.stderr)
+        return 1
     finally:
         bar.close()
     if out.suffix.lower() == ".nc":
@@ -278,10 +295,9 @@ def cmd_sweep(args) -> int:
         write_csv(ds, out, overwrite=args.overwrite)
     seconds = time.perf_counter() - started
     points = int(ds.status.size)
-    workers = default_workers(points) if args.workers is None else args.workers  # as `sweep` chose
     summary = {"points": points, "seconds": round(seconds, 3),
                "points_per_second": round((points - bar.resumed) / seconds, 1),
-               "devices": workers or jax.device_count(), "infeasible": int((ds.status.values != 0).sum())}
+               "devices": devices, "infeasible": int((ds.status.values != 0).sum())}
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -482,8 +498,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK,
                    help=f"points per device per compiled call (default {DEFAULT_CHUNK}); memory grows with it")
     p.add_argument("--workers", type=int, default=None,
-                   help="worker processes, one core and one device each (0: this process, sharded over its "
-                        "devices); default: one per core from 2^20 points on a single CPU host, else 0")
+                   help="worker processes of a local Dask cluster, one core and one device each (0: this "
+                        "process, sharded over its devices); default: one per core from 2^20 points on a CPU "
+                        "host, else 0")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run on the Dask cluster of the scheduler at ADDRESS (e.g. tcp://host:8786); its "
+                        "workers write a .zarr --out themselves, so it must be on a file system they share")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     add_overwrite_argument(p)
     p.add_argument("--restart", action="store_true",
@@ -580,10 +600,6 @@ def main(argv=None) -> int:
     except ParameterError as err:
         print(f"diffwheel: error: {one_line(err)}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except WorkerError as err:
-        print(f"diffwheel: error: {err}; a .zarr store keeps its finished chunks (the same command "
-              "resumes)", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         print("diffwheel: interrupted; a .zarr store keeps its finished chunks (the same command resumes)",
               file=sys.stderr)

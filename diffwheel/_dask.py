@@ -1,0 +1,125 @@
+"""Sweeps on Dask (`distributed`): a local cluster of one-thread worker processes, or an
+existing cluster at a scheduler's address.
+
+A sweep's tasks are `_sweep._Points`: each evaluates one range of the grid and, with a
+store, writes its own region of the Zarr store and that region's checksum marker, so that
+the client only hands out tasks and counts finished ones. The scheduler moves the tasks of
+a worker that dies to the others (a nanny restarts it), and a task run twice writes the
+same bits twice.
+
+A local cluster has one worker process per usable core, each pinned to its core: XLA then
+sees one schedulable CPU in each and compiles single-threaded code, which runs a sweep
+faster than two processes competing for both cores (docs/performance.md). Its workers
+are niced below the client, which runs the scheduler, so that handing out a task never
+waits for a core.
+
+This module is imported only when a sweep runs on a cluster: `distributed` takes a
+noticeable fraction of a second to import, and small sweeps stay in-process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+
+from distributed import Client, LocalCluster, WorkerPlugin, as_completed
+
+from ._params import ParameterError
+from ._sweep import WorkerError
+
+# How long to wait for a scheduler given by address to answer.
+CONNECT_SECONDS = 30
+# Niceness added to local workers: below the client and its scheduler.
+WORKER_NICENESS = 5
+
+
+class _PinnedWorker(WorkerPlugin):
+    """Pins each worker process of a local cluster to one core and nices it, by its name
+    (0, 1, …; a restarted worker keeps its name), before any task starts JAX in it."""
+
+    idempotent = True
+
+    def __init__(self, cores: list):
+        self.cores = cores
+
+    def setup(self, worker) -> None:
+        core = self.cores[int(worker.name) % len(self.cores)]
+        # Every thread: on Linux affinity and niceness belong to a thread, and the task
+        # thread, which starts JAX's thread pool, may exist already.
+        for thread in map(int, os.listdir("/proc/self/task")):
+            with contextlib.suppress(OSError):  # a thread that has just ended
+                os.sched_setaffinity(thread, {core})
+                os.setpriority(os.PRIO_PROCESS, thread, os.getpriority(os.PRIO_PROCESS, thread) + WORKER_NICENESS)
+
+
+def _worker_environment() -> dict:
+    """Environment of a local worker: JAX on the CPU with one device (a forced device
+    count in `XLA_FLAGS` is for this process's in-process sweeps)."""
+    flags = os.environ.get("XLA_FLAGS", "").split()
+    return {"JAX_PLATFORMS": "cpu",
+            "XLA_FLAGS": " ".join(f for f in flags if not f.startswith("--xla_force_host_platform_device_count"))}
+
+
+@contextlib.contextmanager
+def client(workers: int, scheduler=None, cores: list | None = None):
+    """A `distributed.Client` for the `with` block.
+
+    **Arguments:**
+
+    - `workers`: worker processes of a local cluster started for the block (used only
+      without `scheduler`).
+    - `scheduler`: None, the address of a running scheduler (`tcp://host:port`), or a
+      `Client`, which is yielded as it is and left open.
+    - `cores`: the cores to pin the local workers to, one each (None: not pinned).
+
+    **Returns:** (yields) the client. Raises `ParameterError` if no scheduler answers at
+    the address within `CONNECT_SECONDS`.
+    """
+    if isinstance(scheduler, Client):
+        yield scheduler
+        return
+    if scheduler is not None:
+        try:
+            connected = Client(scheduler, timeout=CONNECT_SECONDS, set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise ParameterError(f"scheduler {scheduler}: no Dask scheduler answered within {CONNECT_SECONDS} s "
+                                 f"({type(err).__name__}: {err})") from None
+        with connected:
+            yield connected
+        return
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
+            Client(cluster, set_as_default=False) as local:
+        if cores:
+            local.register_plugin(_PinnedWorker(cores))
+        yield local
+
+
+def worker_threads(client) -> int:
+    """Tasks the cluster of `client` runs at once (its workers' threads, now)."""
+    return sum(client.nthreads().values())
+
+
+def run(client, tasks: list):
+    """`(task, task())` for each of `tasks`, run on the cluster of `client`, as they finish.
+
+    **Arguments:** `client`; `tasks`: picklable callables without arguments, importable
+    from `diffwheel` on the workers.
+
+    **Yields:** `(task, value)` pairs in the order they finish. Each result is released on
+    the cluster once yielded; tasks not yet finished when the caller stops (an error, an
+    interrupt) are cancelled. Raises `WorkerError` naming the cause if a task fails (or
+    kills its worker `distributed.scheduler.allowed-failures` times).
+    """
+    futures = {client.submit(task, pure=False): task for task in tasks}
+    try:
+        for future in as_completed(list(futures), loop=client.loop):
+            try:
+                value = future.result()
+            except Exception as err:
+                raise WorkerError(f"a sweep task failed on the cluster: {type(err).__name__}: {err}") from err
+            yield futures.pop(future), value
+    finally:
+        if futures:
+            client.cancel(list(futures))
