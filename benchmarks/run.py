@@ -15,7 +15,8 @@ prints it. Measured:
 - compile time of the full model's chunk function;
 - peak RSS (the sweep's process and its workers together) and points/s of a 10^7-point
   `diffwheel sweep` to .zarr in a subprocess (10^5 with --quick), including start-up,
-  compilation and writing; on several cores it runs on one worker process per core;
+  compilation and writing; on several cores it runs on a local Dask cluster of one
+  worker process per core;
 - the same work per point by the SciPy baseline `tests/reference.py` (adaptive QUADPACK
   quad at epsrel 1e-13 and brentq per point), and the ratios;
 - where the time goes: the cost of each stage of the model, per point;
@@ -248,16 +249,17 @@ def _tree_rss(root: int) -> int:
     return total
 
 
-def sweep_subprocess(sizes: tuple, extra: tuple = ()) -> dict:
-    """`diffwheel sweep` of prod(sizes) points to .zarr in a child: its summary and the peak
-    resident memory of the child and its worker processes together (sampled every 0.2 s)."""
+def sweep_subprocess(sizes: tuple, extra: tuple = (), env: dict | None = None) -> dict:
+    """`diffwheel sweep` of prod(sizes) points to .zarr in a child (environment `env`,
+    default ours): its summary and the peak resident memory of the child and its worker
+    processes together (sampled every 0.2 s)."""
     grid = dict(diameter=(0.2, 0.4), width=(0.1, 0.2), load=(20.0, 80.0), slip=(0.05, 0.6))
     args = [a for (k, (lo, hi)), n in zip(grid.items(), sizes) for a in (f"--{k}", f"{lo}:{hi}:{n}")]
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         proc = subprocess.Popen([sys.executable, "-m", "diffwheel.cli", "sweep", *args, "--out",
                                  str(Path(tmp) / "sweep.zarr"), "--json", *extra],
-                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
         peak = 0
         while proc.poll() is None:
             peak = max(peak, _tree_rss(proc.pid))
@@ -353,7 +355,7 @@ def main(argv=None) -> int:
     count = 1 << (15 if args.quick else 18)
     # First, while nothing is compiled: the RSS of the child must not count ours.
     sweep = sweep_subprocess((100, 10, 10, 10) if args.quick else (100, 100, 100, 10))
-    # In-process sharding against one worker process per core, on 10^6 points (10^5 quick).
+    # In-process sharding against one Dask worker process per core, on 10^6 points (10^5 quick).
     small = (100, 10, 10, 10) if args.quick else (100, 100, 10, 10)
     cores = len(os.sched_getaffinity(0))
     placement = {f"workers_{w}": sweep_subprocess(small, ("--workers", str(w)))["end_to_end_points_per_second"]

@@ -16,7 +16,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._compile import jit
@@ -67,8 +66,8 @@ def point_outputs(values: dict, soil: Soil, options: Options) -> dict:
 def sharded(point_function):
     """`point_function(values, soil, options)` vmapped over a chunk split across all devices.
 
-    The chunk's leading axis is sharded over a one-axis `Mesh` of `jax.devices()` (every
-    process's devices under `jax.distributed`) with a `NamedSharding`, and each device
+    The chunk's leading axis is sharded over a one-axis `Mesh` of this process's devices
+    (`jax.local_devices()`) with a `NamedSharding`, and each device
     runs one single-device executable of the vmapped function on its own shard. (A
     `shard_map` over the mesh is compiled by the SPMD partitioner into a different
     program whose results differ from the one-device program's in the last bit; the
@@ -81,18 +80,17 @@ def sharded(point_function):
     **Arguments:** `point_function`: flat dict of scalars, `Soil`, `Options` -> pytree.
 
     **Returns:** `run(values, soil, options)`: `values` a dict of 1-D NumPy arrays whose
-    length is a multiple of `jax.device_count()`, `options` with concrete values; the
-    result is a pytree of NumPy arrays over the whole chunk, the same on every process.
+    length is a multiple of `jax.local_device_count()`, `options` with concrete values;
+    the result is a pytree of NumPy arrays over the whole chunk.
     """
     vmapped = jax.vmap(point_function, in_axes=(0, None, None))
     local = jit(lambda values, soil, options: vmapped(values, soil, options.tree()), static_argnums=2)
 
     def run(values: dict, soil: Soil, options: Options):
         frozen = _Constant(options)
-        if jax.device_count() == 1:  # nothing to shard: skip placing shards, a fixed cost a chunk
+        if jax.local_device_count() == 1:  # nothing to shard: skip placing shards, a fixed cost a chunk
             return jax.tree.map(np.asarray, local(values, soil, frozen))
-        sharding = _sharding(tuple(jax.devices()))
-        # Every process holds the whole chunk and hands each of its devices that device's slice.
+        sharding = _sharding(tuple(jax.local_devices()))
         arrays = {k: jax.make_array_from_callback(v.shape, sharding, lambda index, v=v: v[index])
                   for k, v in values.items()}
         shards = zip(*(a.addressable_shards for a in arrays.values()))
@@ -100,7 +98,7 @@ def sharded(point_function):
         length = len(next(iter(values.values())))
         out = jax.tree.map(lambda *p: jax.make_array_from_single_device_arrays((length,), sharding, list(p)),
                            *pieces)
-        return multihost_utils.process_allgather(out, tiled=True)
+        return jax.tree.map(np.asarray, out)
 
     return run
 
@@ -139,9 +137,9 @@ def chunk_size(total: int, chunk: int = DEFAULT_CHUNK, devices: int | None = Non
     bit-identical (XLA's code for a vmapped loop may differ with its length).
 
     **Arguments:** `total` points; `chunk` points per device at most; `devices` per call
-    (default `jax.device_count()`; 1 for a worker process).
+    (default `jax.local_device_count()`).
     """
-    devices = jax.device_count() if devices is None else devices
+    devices = jax.local_device_count() if devices is None else devices
     return min(chunk, 1 << max(0, total - 1).bit_length()) * devices
 
 

@@ -34,8 +34,7 @@ def jit(fun=None, **kwargs):
     with or without arguments.
 
     The `jax.jit` object is made at the first call, not here: probing the options starts
-    the JAX backend, which must wait until the user has chosen devices (`XLA_FLAGS`,
-    `jax.distributed.initialize`).
+    the JAX backend, which must wait until the user has chosen devices (`XLA_FLAGS`).
     """
     if fun is None:
         return functools.partial(jit, **kwargs)

@@ -7,11 +7,11 @@ the client only hands out tasks and counts finished ones. The scheduler moves th
 a worker that dies to the others (a nanny restarts it), and a task run twice writes the
 same bits twice.
 
-A local cluster has one worker process per usable core, each pinned to its core: XLA then
-sees one schedulable CPU in each and compiles single-threaded code, which runs a sweep
-faster than two processes competing for both cores (docs/performance.md). Its workers
-are niced below the client, which runs the scheduler, so that handing out a task never
-waits for a core.
+A local cluster has one single-threaded worker process per usable core, with one JAX
+device each. They are not pinned to cores: pinned (and niced, as the worker pool before
+Dask had them), they ran a 10^7-point sweep slower than unpinned on a shared machine
+(docs/performance.md). Ctrl-C reaches the whole process group; the workers leave it to
+the client, which stops them and leaves a resumable store.
 
 This module is imported only when a sweep runs on a cluster: `distributed` takes a
 noticeable fraction of a second to import, and small sweeps stay in-process.
@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
 
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 
@@ -30,27 +31,17 @@ from ._sweep import WorkerError
 
 # How long to wait for a scheduler given by address to answer.
 CONNECT_SECONDS = 30
-# Niceness added to local workers: below the client and its scheduler.
-WORKER_NICENESS = 5
 
 
-class _PinnedWorker(WorkerPlugin):
-    """Pins each worker process of a local cluster to one core and nices it, by its name
-    (0, 1, …; a restarted worker keeps its name), before any task starts JAX in it."""
+class _LocalWorker(WorkerPlugin):
+    """A worker of a local cluster ignores SIGINT: a Ctrl-C, which reaches every process
+    of the terminal's group, is the client's to handle (a worker would die of it with a
+    traceback, and its nanny would start another)."""
 
     idempotent = True
 
-    def __init__(self, cores: list):
-        self.cores = cores
-
     def setup(self, worker) -> None:
-        core = self.cores[int(worker.name) % len(self.cores)]
-        # Every thread: on Linux affinity and niceness belong to a thread, and the task
-        # thread, which starts JAX's thread pool, may exist already.
-        for thread in map(int, os.listdir("/proc/self/task")):
-            with contextlib.suppress(OSError):  # a thread that has just ended
-                os.sched_setaffinity(thread, {core})
-                os.setpriority(os.PRIO_PROCESS, thread, os.getpriority(os.PRIO_PROCESS, thread) + WORKER_NICENESS)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the plugin runs in the worker's main thread
 
 
 def _worker_environment() -> dict:
@@ -62,7 +53,7 @@ def _worker_environment() -> dict:
 
 
 @contextlib.contextmanager
-def client(workers: int, scheduler=None, cores: list | None = None):
+def client(workers: int, scheduler=None):
     """A `distributed.Client` for the `with` block.
 
     **Arguments:**
@@ -71,7 +62,6 @@ def client(workers: int, scheduler=None, cores: list | None = None):
       without `scheduler`).
     - `scheduler`: None, the address of a running scheduler (`tcp://host:port`), or a
       `Client`, which is yielded as it is and left open.
-    - `cores`: the cores to pin the local workers to, one each (None: not pinned).
 
     **Returns:** (yields) the client. Raises `ParameterError` if no scheduler answers at
     the address within `CONNECT_SECONDS`.
@@ -88,11 +78,13 @@ def client(workers: int, scheduler=None, cores: list | None = None):
         with connected:
             yield connected
         return
+    # No dashboard; the scheduler's HTTP server (health, metrics) on a free port rather than
+    # 8787, which another cluster may hold.
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
+                      dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                      silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
             Client(cluster, set_as_default=False) as local:
-        if cores:
-            local.register_plugin(_PinnedWorker(cores))
+        local.register_plugin(_LocalWorker())
         yield local
 
 

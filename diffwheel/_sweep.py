@@ -115,8 +115,8 @@ def sweep_client(total: int, workers: int | None = None, scheduler=None):
 
     **Returns:** (yields) None in-process (`workers` 0, or by default a sweep below
     `WORKER_MIN_POINTS` or on one core); else a client of the cluster at `scheduler`, or
-    of a local cluster of `workers` (default one per core) pinned worker processes, started
-    for the block and stopped after it.
+    of a local cluster of `workers` (default one per core) worker processes, started for
+    the block and stopped after it.
     """
     check_workers(workers, scheduler)
     workers = default_workers(total) if workers is None and scheduler is None else workers
@@ -125,7 +125,7 @@ def sweep_client(total: int, workers: int | None = None, scheduler=None):
         return
     from . import _dask  # only here: distributed is slow to import, and small sweeps never need it
 
-    with _dask.client(workers, scheduler, cores=usable_cores()) as client:
+    with _dask.client(workers, scheduler) as client:
         yield client
 
 
@@ -133,7 +133,7 @@ def sweep_devices(client) -> int:
     """Evaluations a sweep runs at once on `client` (`sweep_client`): this process's JAX
     devices, or the threads of the cluster's workers."""
     if client is None:
-        return jax.device_count()
+        return jax.local_device_count()
     from . import _dask
 
     return _dask.worker_threads(client)
@@ -170,8 +170,8 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
     - `store_chunk`: most points in one chunk of the store, which is one task on a
       cluster; an interruption loses at most the chunks in flight.
     - `workers`: 0 evaluates in this process, sharded over its JAX devices; n >= 1 on a
-      local Dask cluster of n worker processes (at most one per usable core), each pinned
-      to a core with one device, which build their inputs and write their store chunks
+      local Dask cluster of n single-threaded worker processes (at most one per usable
+      core) of one device each, which build their inputs and write their store chunks
       themselves. Default: one per core for sweeps of `WORKER_MIN_POINTS` (2^20) points or
       more on a CPU host, else 0. The results are the same bit for bit either way.
     - `scheduler`: run on an existing Dask cluster instead: its scheduler's address
@@ -216,7 +216,7 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
             return xr.open_zarr(store, chunks=None)
         if on_chunk is not None:
             on_chunk(0, total)
-        step = _TASK_PIECES * per_device * jax.device_count()
+        step = _TASK_PIECES * per_device * jax.local_device_count()
         tasks = [task(a, min(a + step, total)) for a in range(0, total, step)]
         done = _progress(_run(tasks, client), 0, total, on_chunk)
         results = collect(((t.start, t.stop, out) for t, out in done), 0, total)
@@ -260,7 +260,7 @@ class _Points:
     marker: str | None = None
 
     def __call__(self):
-        size = self.per_device * jax.device_count()
+        size = self.per_device * jax.local_device_count()
         out = collect(evaluate_range(self.grid, self.start, self.stop, self.soil, self.options, size),
                       self.start, self.stop)
         if self.store is None:
@@ -285,12 +285,14 @@ def _run(tasks: list, client):
 
 def _progress(pairs, done: int, total: int, on_chunk):
     """The `(task, value)` pairs of `_run`, calling `on_chunk(points done, total)` after the
-    consumer has taken each (`done` points were done before the first)."""
-    for task, value in pairs:
-        done += task.stop - task.start
-        yield task, value
-        if on_chunk is not None:
-            on_chunk(done, total)
+    consumer has taken each (`done` points were done before the first). Closes `pairs` on
+    leaving, so that a cluster's unfinished tasks are cancelled while its client is open."""
+    with contextlib.closing(pairs):
+        for task, value in pairs:
+            done += task.stop - task.start
+            yield task, value
+            if on_chunk is not None:
+                on_chunk(done, total)
 
 
 def grid_coordinates(soil: Soil, given: dict) -> dict:

@@ -68,7 +68,8 @@ print(sorted(p.name for p in OUT.iterdir()))
 # %% [markdown]
 # ## More than one machine
 #
-# On a cluster, every process calls `jax.distributed.initialize()` (coordinator address,
-# process count and id from the scheduler's environment) before the sweep; `jax.devices()`
-# then lists the devices of all hosts, and the sweep shards each chunk over all of them.
-# The results do not depend on the device count.
+# Large sweeps run on Dask: by default (from 2^20 points) a local cluster of one pinned
+# worker process per core; `scheduler="tcp://host:8786"` (or a `distributed.Client`, e.g.
+# of a dask-jobqueue Slurm cluster) runs them on an existing cluster, whose workers write
+# their own chunks of a `.zarr` store. The results do not depend on where they ran
+# (docs/sweeps.md).

@@ -236,6 +236,6 @@ def test_a_sweep_that_cannot_fit_is_refused_with_the_estimate(tmp_path, capsys, 
 
 
 def test_workers_are_capped_at_the_cores(capsys):
-    cores = len(dw._workers.usable_cores())
+    cores = len(dw._sweep.usable_cores())
     assert main(CLI + ["--out", "w.nc", "--workers", str(cores + 1)]) == 2
     one_line_error(capsys, "workers", f"[0, {cores}]")

@@ -9,7 +9,7 @@ import sys
 import pytest
 
 POINT = ["evaluate", "--diameter", "0.3", "--width", "0.15", "--load", "49", "--slip", "0.3", "--json"]
-HEAVY = ("xarray", "zarr", "pandas", "netCDF4", "matplotlib")
+HEAVY = ("xarray", "zarr", "pandas", "netCDF4", "matplotlib", "dask", "distributed")
 
 
 def run(args, cache, **kw):

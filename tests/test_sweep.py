@@ -1,6 +1,6 @@
 """Sweeps: values against the SciPy reference, the dataset's layout, infeasible points,
 the file formats, resuming a Zarr store, the command line, and invariance to the device
-and worker count.
+count (the worker count: test_cluster).
 
 Every sweep here runs with `chunk=8` (8 points per compiled call), so that one compiled
 function serves the whole file.
@@ -8,7 +8,6 @@ function serves the whole file.
 
 import json
 import os
-import socket
 import subprocess
 import sys
 
@@ -164,20 +163,6 @@ def test_results_do_not_depend_on_the_device_count(tmp_path):
             np.testing.assert_array_equal(two[key].values, one[key].values, err_msg=key)
 
 
-def test_worker_processes_give_the_same_bits(tmp_path, capsys):
-    # Two pinned worker processes of one device each, against this process's run.
-    one = dw.sweep(chunk=CHUNK, **WIDE)
-    pooled = dw.sweep(chunk=CHUNK, workers=2, **WIDE)
-    for key in one.data_vars:
-        np.testing.assert_array_equal(pooled[key].values, one[key].values, err_msg=key)
-    # The command line, to a resumable store, with the summary counting the workers.
-    assert main(CLI + ["--workers", "2", "--out", str(tmp_path / "w.zarr"), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["devices"] == 2
-    assert main(CLI + ["--workers", "0", "--out", str(tmp_path / "p.zarr")]) == 0
-    with xr.open_zarr(tmp_path / "w.zarr") as w, xr.open_zarr(tmp_path / "p.zarr") as p:
-        assert w.load().identical(p.load())
-
-
 def test_cli_interrupt_exits_130_with_one_line_and_keeps_the_store(tmp_path, capsys, monkeypatch):
     from diffwheel import _sweep
 
@@ -197,62 +182,3 @@ def test_cli_interrupt_exits_130_with_one_line_and_keeps_the_store(tmp_path, cap
     assert "Traceback" not in err and err.endswith("\n") and lines[-1].startswith("diffwheel: interrupted")
     assert lines[-2].split("\r")[-1].startswith("sweep |")   # the bar's line, ended before the message
     assert os.listdir(tmp_path) == [".i.zarr.partial"]
-
-
-def test_worker_processes_resume_a_store(grid, tmp_path):
-    # The workers write the store's chunks themselves; one is stored, then an interrupt.
-    store = tmp_path / "g.zarr"
-
-    def interrupt(done, total):
-        if done > 0:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        dw.sweep(chunk=CHUNK, store=store, store_chunk=CHUNK, workers=2, on_chunk=interrupt, **GRID)
-    markers = os.listdir(tmp_path / ".g.zarr.partial" / ".diffwheel-progress")
-    assert sorted(markers) == ["0.done", "spec.json"]   # 1 of 4 chunks (the rest were in flight)
-    resumed = []
-    out = dw.sweep(chunk=CHUNK, store=store, store_chunk=CHUNK, workers=2,
-                   on_chunk=lambda done, _: resumed.append(done), **GRID)
-    assert resumed[0] == 6 and resumed[-1] == 24
-    assert out.load().identical(grid)
-
-
-def test_worker_failures_are_reported_and_survived(grid):
-    from diffwheel import _workers
-
-    soil, options = dw.build_inputs({})
-    # A grid without width, load, ...: the worker's evaluation fails.
-    broken = dw._sweep._Points(dw._sweep._Grid({"diameter": np.array([0.3])}), soil, options, CHUNK, 0, 1)
-    with pytest.raises(_workers.WorkerError, match="KeyError"):
-        list(_workers.run_tasks([broken], 2))
-    _workers._WORKERS[0].kill()  # a dead worker is replaced at the next sweep
-    _workers._WORKERS[0].wait()
-    again = dw.sweep(chunk=CHUNK, workers=2, **GRID)
-    for key in grid.data_vars:
-        np.testing.assert_array_equal(again[key].values, grid[key].values, err_msg=key)
-
-
-_PROCESS = """
-import sys, jax
-jax.config.update("jax_cpu_collectives_implementation", "gloo")
-jax.distributed.initialize(coordinator_address={address!r}, num_processes=2, process_id=int(sys.argv[1]))
-sys.path.insert(0, {tests!r})
-import diffwheel as dw, test_sweep
-assert jax.device_count() == 2 and jax.local_device_count() == 1
-dw.sweep(chunk=test_sweep.CHUNK, store={store!r}, store_chunk=test_sweep.CHUNK, **test_sweep.GRID)
-"""
-
-
-def test_two_processes_share_a_sweep(grid, tmp_path):
-    # Two processes of one device each stand in for two hosts under jax.distributed.
-    with socket.socket() as s:
-        s.bind(("localhost", 0))
-        port = s.getsockname()[1]
-    store = tmp_path / "g.zarr"
-    code = _PROCESS.format(address=f"localhost:{port}", tests=os.path.dirname(__file__), store=str(store))
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=1")
-    processes = [subprocess.Popen([sys.executable, "-c", code, str(i)], env=env) for i in (0, 1)]
-    assert [p.wait(timeout=300) for p in processes] == [0, 0]
-    with xr.open_zarr(store) as z:
-        assert z.load().identical(grid)
