@@ -37,8 +37,7 @@ def jit(fun=None, **kwargs):
     (`_traces`), so that a new process does not trace the model again.
 
     The `jax.jit` object is made at the first call, not here: probing the options starts
-    the JAX backend, which must wait until the user has chosen devices (`XLA_FLAGS`,
-    `jax.distributed.initialize`).
+    the JAX backend, which must wait until the user has chosen devices (`XLA_FLAGS`).
     """
     if fun is None:
         return functools.partial(jit, **kwargs)
