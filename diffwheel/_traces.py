@@ -48,7 +48,10 @@ class _Entry:
             return exported.call(*leaves)
 
         run.__name__ = name  # what the compilation cache's entries are called
-        self.run = jax.jit(run, compiler_options=compiler_options)
+        # Every input placed on the default device, whether it comes from NumPy or is
+        # already there: the exported call lowers each placement to another program.
+        device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+        self.run = jax.jit(run, in_shardings=device, compiler_options=compiler_options)
         self.out_tree = jax.tree.structure(skeleton)
 
 
