@@ -21,7 +21,9 @@ _EXPORTS = {name: module for module, names in {
     "._compile": "jit",
     "._contact": ("Contact Status bekker_entry_angle contact load_capacity load_residual max_stress_angle "
                    "rim_stresses"),
+    "._data": "TestData",
     "._evaluate": "DEFAULT_YAW_DEG OUTPUT_QUANTITIES Performance evaluate",
+    "._fit": "FIT_KEYS FitResult fit",
     "._implicit": "implicit_root",
     "._indices": "comprehensive_index normalised_index signed_square steering_index traction_index",
     "._io": "pyplot save_figure write_text",
@@ -54,14 +56,14 @@ def __dir__():
 
 
 __all__ = [
-    "BOUNDS", "DEFAULT_YAW_DEG", "GRID_KEYS", "NUMERIC_KEYS", "NUMERIC_SOIL_KEYS", "OPERATING_QUANTITIES", "OPTION_KEYS",
+    "BOUNDS", "DEFAULT_YAW_DEG", "FIT_KEYS", "GRID_KEYS", "NUMERIC_KEYS", "NUMERIC_SOIL_KEYS", "OPERATING_QUANTITIES", "OPTION_KEYS",
     "OPTION_QUANTITIES", "OUTPUT_QUANTITIES", "PRESETS", "PRESSURE_LAWS", "SENSITIVITY_INPUTS",
     "SENSITIVITY_OUTPUTS", "SETTABLE_KEYS", "SHEAR_LAWS", "SOIL_KEYS", "SOIL_QUANTITIES", "WHEEL_QUANTITIES",
-    "Bekker", "Bound", "Contact", "JanosiHanamoto", "Options", "PaperEq3", "ParameterError", "Performance",
+    "Bekker", "Bound", "Contact", "FitResult", "JanosiHanamoto", "Options", "PaperEq3", "ParameterError", "Performance",
     "PressureLaw", "Quantity", "Reece", "RollingPerformance", "ShearLaw", "Soil", "Status", "SteeringMoment",
-    "Wheel", "__version__", "bearing_factors", "bekker_entry_angle", "build_inputs", "bulldozing_resistance",
+    "TestData", "Wheel", "__version__", "bearing_factors", "bekker_entry_angle", "build_inputs", "bulldozing_resistance",
     "check_value", "clustered_rule", "comprehensive_index", "contact", "equivalent_angle", "evaluate",
-    "evaluate_many", "gauss_legendre", "implicit_root", "jit", "lateral_bulldozing_moment",
+    "evaluate_many", "fit", "gauss_legendre", "implicit_root", "jit", "lateral_bulldozing_moment",
     "lateral_friction_moment", "load_capacity", "load_residual", "load_toml", "longitudinal_bulldozing_moment",
     "max_stress_angle", "normalised_index", "passive_pressure", "passive_pressure_coefficients", "power_stress",
     "pyplot", "resolve_inputs", "rim_shear_moment", "rim_stresses", "rolling_performance",

@@ -61,7 +61,7 @@ from ._registry import DIMENSIONLESS
 from ._rolling import rolling_performance
 
 FIT_KEYS = NUMERIC_SOIL_KEYS
-DEFAULT_STARTS = 8
+DEFAULT_STARTS = 16
 # A direction of the scaled Fisher matrix with an eigenvalue below this is undetermined:
 # its standard error exceeds one unit of the parameters' own scales (100 % relative).
 UNIDENTIFIABLE_EIGENVALUE = 1.0
@@ -77,7 +77,7 @@ _TOLERANCE = 1e-8
 _NOISE_ROUNDS = 8
 _NOISE_SETTLED = 1e-3
 _ROW_BUCKET = 8        # rows padded to a multiple of this: designs of similar size share one program
-_START_SPREAD_LOG = 0.5   # sd of the random starts in ln x for positive parameters (a factor ~1.6)
+_START_SPREAD_LOG = 1.0   # sd of the random starts in ln x for positive parameters (a factor ~2.7)
 _START_SPREAD_LINEAR = 0.15   # as a fraction of the range for the others
 
 
@@ -106,16 +106,19 @@ class Coordinate:
                        math.log(bound.hi) if math.isfinite(bound.hi) else math.inf)
         return cls(key, False, bound.lo, bound.hi)
 
-    def to_x(self, u):
+    def t_of_u(self, u):
+        """t (ln x, or x) at u: traceable."""
         lo, hi = self.lo, self.hi
         if math.isfinite(lo) and math.isfinite(hi):
-            t = lo + (hi - lo) * jax.nn.sigmoid(u)
-        elif math.isfinite(hi):
-            t = hi - jax.nn.softplus(hi - u)
-        elif math.isfinite(lo):
-            t = lo + jax.nn.softplus(u - lo)
-        else:
-            t = u
+            return lo + (hi - lo) * jax.nn.sigmoid(u)
+        if math.isfinite(hi):
+            return hi - jax.nn.softplus(hi - u)
+        if math.isfinite(lo):
+            return lo + jax.nn.softplus(u - lo)
+        return u
+
+    def to_x(self, u):
+        t = self.t_of_u(u)
         return jnp.exp(t) if self.log else t
 
     def to_t(self, x: float) -> float:
@@ -286,8 +289,8 @@ def levenberg_marquardt(fn, u0, max_steps: int = _MAX_STEPS, tolerance: float = 
 @jit(static_argnames=("keys", "coordinates"))
 def _solve(u_starts, problem, base, options, keys, coordinates):
     """Levenberg–Marquardt from every start at once (vmapped); at each end point the
-    cost, the predictions, their status and their exact Jacobian ∂f/∂x, and the status
-    at each start."""
+    cost, the predictions, their status and their exact Jacobian ∂f/∂t in the
+    parameters' own scales (t = ln x or x), and the status at each start."""
     def fn(u):
         x = _to_x(u, coordinates)
         r, (pred, status) = _residuals(x, problem, base, options, keys)
@@ -296,11 +299,13 @@ def _solve(u_starts, problem, base, options, keys, coordinates):
     def one(u0):
         end = levenberg_marquardt(fn, u0)
         x, pred, status = end["aux"]
-        # ∂f/∂x from ∂r/∂u: r = (f − y)·w, and u → x is one-to-one per parameter.
-        dx_du = jax.jvp(lambda v: _to_x(v, coordinates), (end["u"],), (jnp.ones_like(end["u"]),))[1]
+        # ∂f/∂t (t = ln x or x: the parameters' own scales) from ∂r/∂u, as r = (f − y)·w
+        # and each t is a function of its u alone; never through x, which may underflow.
+        dt_du = jax.jvp(lambda v: jnp.stack([c.t_of_u(v[j]) for j, c in enumerate(coordinates)]), (end["u"],),
+                        (jnp.ones_like(end["u"]),))[1]
         weight = problem[2]
-        rows = weight.size
-        jac = end["jac"][:rows].reshape(weight.shape + (len(keys),)) / dx_du
+        jac = end["jac"][: weight.size].reshape(weight.shape + (len(keys),))
+        jac = jnp.where(dt_du > 0, jac / jnp.where(dt_du > 0, dt_du, 1.0), 0.0)
         jac = jnp.where((weight > 0)[..., None], jac / jnp.where(weight > 0, weight, 1.0)[..., None], 0.0)
         return dict(x=x, u=end["u"], cost=end["cost"], success=end["converged"], steps=end["steps"], pred=pred,
                     status=status, jac=jac, start_status=end["first_aux"][2])
@@ -578,9 +583,10 @@ def _padded(array: np.ndarray, rows: int, fill) -> np.ndarray:
 
 def _describe_direction(v, se, coordinates, singular) -> str:
     """One undetermined direction `v` (unit vector in the scaled coordinates) in words."""
-    order = [j for j in np.argsort(-np.abs(v)) if v[j] ** 2 > 0.05]
+    # Every parameter that moves along it by more than 2 % of the largest move, at most four.
+    order = [j for j in np.argsort(-np.abs(v)) if abs(v[j]) >= 0.02][:4]
     how = "no information on it" if singular else f"standard error {se:.2g}{' relative' if coordinates[order[0]].log else ''}"
-    if v[order[0]] ** 2 >= 0.9:
+    if len(order) == 1:
         return f"{coordinates[order[0]].key} is not determined by these data ({how})"
     names = [coordinates[j].key for j in order]
     if len(order) == 2:
@@ -598,11 +604,12 @@ def _describe_direction(v, se, coordinates, singular) -> str:
             f"({how}); only combinations across it are")
 
 
-def _uncertainty(fisher_data, prior_weight, x, coordinates):
+def _uncertainty(data_s, prior_weight, x, coordinates):
     """(covariance, correlation, stderr, unidentifiable sentences) from the data's Fisher
-    matrix and the priors' weights, in the parameters' units."""
+    matrix in the parameters' own scales (t = ln x or x) and the priors' weights (1/sd
+    in x), in the parameters' units."""
     scale = np.array([abs(v) if c.log else 1.0 for v, c in zip(x, coordinates)])
-    data_s = fisher_data * np.outer(scale, scale)
+    data_s = np.nan_to_num(data_s, nan=0.0, posinf=0.0, neginf=0.0)
     total_s = data_s + np.diag((prior_weight * scale) ** 2)
     lam_d, vec_d = np.linalg.eigh(data_s)
     top = max(float(lam_d.max()), 0.0)
@@ -742,7 +749,7 @@ def fit(data, fit, *, soil=DEFAULT_SOIL, settings: dict | None = None, priors: d
     if bad.size:
         raise _status_error(table, int(bad[0]), int(status[bad[0]]), "the fitted soil")
     x = out["x"][best]
-    jac = out["jac"][best, : table.rows]            # (rows, outputs, p)
+    jac = out["jac"][best, : table.rows]            # ∂f/∂t: (rows, outputs, p)
     w = weight[: table.rows]
     fisher = np.einsum("rk,rkp,rkq->pq", w**2, jac, jac)
     covariance, correlation, stderr, sentences = _uncertainty(fisher, prior_weight, x, coordinates)

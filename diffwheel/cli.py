@@ -438,6 +438,58 @@ def cmd_pareto(args) -> int:
     return 1 if failed else 0
 
 
+def _settings(args) -> dict:
+    """The --set pairs as `{key: value}`, each key once."""
+    keys = [key for key, _ in args.settings]
+    repeated = next((k for k in keys if keys.count(k) > 1), None)
+    if repeated is not None:
+        raise ParameterError(f"--set {repeated} is given more than once; give each key once")
+    return {key: parse_setting(key, value) for key, value in args.settings}
+
+
+def cmd_fit(args) -> int:
+    from ._fit import check_priors, fit, fit_keys, parse_prior
+    from ._params import SOIL_QUANTITIES
+
+    if args.out:
+        check_output(args.out, "--out", kind="folder", overwrite=args.overwrite)
+    keys = fit_keys(args.fit, "--fit")
+    priors = {}
+    for text in args.prior:
+        key, mean, sd = parse_prior(text)
+        if key in priors:
+            raise ParameterError(f"--prior {key} is given more than once; give each key once")
+        priors[key] = (mean, sd)
+    check_priors(priors, keys, "--prior")
+    result = fit(args.data, keys, soil=args.soil, settings=_settings(args), priors=priors, starts=args.starts)
+    if args.out:
+        result.write(args.out)
+    if not result.converged:
+        warn(f"the fit did not converge in {result.iterations} steps; the values are the best found, not a minimum")
+    if args.json:
+        print(json.dumps(result.as_json(), indent=2))
+    else:
+        print(f"fitted {', '.join(keys)} to {result.measurements} measured values in {args.data} "
+              f"({'converged' if result.converged else 'NOT converged'}, best of {result.starts} starts, "
+              f"{result.iterations} steps)")
+        width = max(len(k) for k in keys)
+        for k in keys:
+            unit = display_unit(SOIL_QUANTITIES[k].unit)
+            v, e = result.values[k], result.stderr[k]
+            rel = f"  ({e / abs(v):.1%})" if v and math.isfinite(e) else ""
+            print(f"  {k:<{width}}  {v:<12.6g} ± {e:<10.3g} {unit}{rel}")
+        for k, r in result.residuals.items():
+            n = result.noise[k]
+            rel = f" ({r['rms_relative']:.1%} of the range)" if r["rms_relative"] is not None else ""
+            print(f"residual {k}: RMS {r['rms']:.4g} {_UNITS[k]}{rel}; noise sd {n['sd']:.4g} "
+                  f"({'estimated' if n['estimated'] else 'given'})")
+        for sentence in result.unidentifiable:
+            print(f"unidentifiable: {sentence}")
+        if args.out:
+            print(f"wrote {Path(args.out) / 'soil.toml'}, fit.json, REPORT.md and fit.png")
+    return 0 if result.converged else 1
+
+
 def cmd_soils(args) -> int:
     presets = {name: {"values": p.values, "source": p.source, "assumed": p.assumed} for name, p in PRESETS.items()}
     if args.json:
@@ -517,6 +569,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="FILE.png", help="draw psi against eta_s")
     add_overwrite_argument(p)
     p.set_defaults(run=cmd_pareto)
+
+    p = command("fit",
+                "DATA.csv has one row per measurement: diameter, width, load, slip (SI) and any of drawbar_pull, "
+                "torque, sinkage (an empty cell: not measured), optionally drawbar_pull_sd, torque_sd, sinkage_sd "
+                "(else each output's noise is estimated from its residuals). Several wheels and loads fit one soil.")
+    p.add_argument("data", metavar="DATA.csv", help="the measured test series (CSV with a header row)")
+    p.add_argument("--fit", required=True, metavar="KEY,KEY,...",
+                   help="the soil keys to fit, comma-separated (e.g. n,kc,kphi,c,phi_deg,K); the others stay as "
+                        "--soil and --set give them, which also give the start")
+    add_model_arguments(p)
+    p.add_argument("--prior", action="append", default=[], metavar="KEY=MEAN:SD",
+                   help="a Gaussian prior on a fitted key (e.g. phi_deg=32:2 from a shear-box test); repeatable")
+    p.add_argument("--starts", type=int, default=8, help="starts run together, the first at the given soil (default 8)")
+    p.add_argument("--out", metavar="DIR", help="write soil.toml (usable as --soil), fit.json, REPORT.md and fit.png")
+    p.add_argument("--json", action="store_true",
+                   help="print {parameters: {KEY: {value, stderr}}, converged, residuals: {OUTPUT: {rms, "
+                        "rms_relative}}, correlation, unidentifiable, starts}")
+    add_overwrite_argument(p)
+    p.set_defaults(run=cmd_fit)
 
     p = command("soils")
     p.add_argument("--json", action="store_true", help="print {name: {values, source, assumed}}")
