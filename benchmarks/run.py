@@ -1,10 +1,11 @@
 """Speed and memory of diffwheel against a plain SciPy baseline, in one run.
 
-    python benchmarks/run.py [--quick] [--out FILE.json]
+    python benchmarks/run.py [--quick] [--out FILE.json] [--only fit]
 
 writes benchmarks/results.json (atomically; a --quick run writes the git-ignored
 benchmarks/results-quick.json instead, so that it never replaces a full run's record) and
-prints it. Measured:
+prints it; `--only fit` runs the calibration benchmark alone and replaces only its
+section (and its target) in the results file, with a date of its own. Measured:
 
 - steady-state points/s of the rolling model alone and of the full χ (rolling +
   steering + indices), compiled, over random feasible points;
@@ -20,6 +21,9 @@ prints it. Measured:
   quad at epsrel 1e-13 and brentq per point), and the ratios;
 - where the time goes: the cost of each stage of the model, per point;
 - one 16-start design optimisation, after compilation;
+- a 6-parameter soil calibration to 60 measurements (`dw.fit`, one start, after
+  compilation) against `scipy.optimize.least_squares` with finite differences on the
+  SciPy reference, same start, same data; and `diffwheel fit` on that file as a process;
 - whole command-line processes as a user meets them (`evaluate` with an empty and with a
   warm compilation cache, `optimise` and `reproduce` warm) against the SciPy reference's
   one-point process, and one `dw.evaluate` call after the first.
@@ -59,6 +63,7 @@ from diffwheel._steering import Y_NODES  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
+import fit_data  # noqa: E402
 import reference  # noqa: E402
 
 TARGETS = {"full_chi_points_per_second": 100_000, "rolling_points_per_second": 250_000,
@@ -66,7 +71,9 @@ TARGETS = {"full_chi_points_per_second": 100_000, "rolling_points_per_second": 2
            "speedup_over_scipy": 5_000, "optimisation_seconds": 10.0,
            # Whole command-line processes, as multiples of the SciPy reference's one-point process.
            "evaluate_warm_over_scipy": 1.5, "evaluate_cold_over_scipy": 4.0, "optimise_warm_over_scipy": 8.0,
-           "reproduce_warm_seconds": 30.0, "evaluate_call_seconds": 1e-3}
+           "reproduce_warm_seconds": 30.0, "evaluate_call_seconds": 1e-3,
+           # A 6-parameter fit after compilation against SciPy's finite-difference least squares.
+           "fit_speedup_over_scipy": 100.0}
 # Targets met at or below their value (the others at or above).
 _AT_MOST = ("gradient_over_forward", "compile_seconds", "sweep_peak_rss_gb", "optimisation_seconds",
             "evaluate_warm_over_scipy", "evaluate_cold_over_scipy", "optimise_warm_over_scipy",
@@ -284,6 +291,68 @@ def optimisation_seconds(starts: int = 16) -> dict:
             "converged": result.converged, "iterations": result.iterations}
 
 
+def fit_seconds(repeats: int = 3) -> dict:
+    """A 6-parameter calibration (n, kc, kphi, c, φ, K) to 60 measurements: the 20 rows
+    of `tests/fit_data.py` (two wheels, two loads, five slips; drawbar pull, torque,
+    sinkage from the SciPy reference at its soil, noise of seed 3 with the noise's sd
+    given, so that both solvers minimise the same χ²), from the paper's soil.
+
+    `dw.fit` with one start, after compilation (best of `repeats`), against
+    `scipy.optimize.least_squares` (MINPACK's Levenberg–Marquardt, 2-point finite
+    differences) on `tests/reference.py` in the same coordinates (ln of each parameter),
+    same start, same data, same tolerances; then `diffwheel fit` on the same CSV file as
+    whole processes: an empty compilation cache, warm, and warm with `--out` (the figure).
+    """
+    from scipy.optimize import least_squares
+
+    keys, columns = fit_data.KEYS, fit_data.noisy(fit_data.series(), 3, with_sd=True)
+    start = dw.soil_vector(dw.soil_preset(), keys)
+    dw.fit(columns, keys, starts=1)
+    ours = best_time(lambda: dw.fit(columns, keys, starts=1).chi_squared, repeats)
+    result = dw.fit(columns, keys, starts=1)
+
+    rows = list(zip(*(columns[k] for k in ("diameter", "width", "load", "slip"))))
+    observed = np.stack([columns[k] for k in fit_data.OUTPUTS], axis=1)
+    sd = np.stack([columns[f"{k}_sd"] for k in fit_data.OUTPUTS], axis=1)
+    evaluations = 0
+
+    def residuals(log_x):
+        nonlocal evaluations
+        evaluations += 1
+        soil = fit_data.reference_soil(dict(zip(keys, np.exp(log_x))))
+        try:
+            pred = np.array([[reference.rolling(*row, soil)[k] for k in fit_data.OUTPUTS] for row in rows])
+        except ValueError:   # the wheel sinks past its axle at this trial soil
+            return np.full(observed.size, 1e6)
+        return ((pred - observed) / sd).ravel()
+
+    started = time.perf_counter()
+    theirs = least_squares(residuals, np.log(start), method="lm", diff_step=1e-7, xtol=1e-8, ftol=1e-8)
+    scipy_seconds = time.perf_counter() - started
+    scipy_values = dict(zip(keys, np.exp(theirs.x)))
+
+    csv = ["fit", "", "--fit", ",".join(keys), "--json"]
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as folder:
+        data = Path(folder) / "tests.csv"
+        fit_data.write_csv(data, columns)
+        csv[1] = str(data)
+        cli = [sys.executable, "-m", "diffwheel", *csv]
+        env = dict(os.environ, DIFFWHEEL_CACHE_DIR=cache)
+        cold = _wall(cli, env)
+        warm = min(_wall(cli, env) for _ in range(repeats))
+        _wall(cli + ["--out", f"{folder}/out"], env)
+        warm_out = min(_wall(cli + ["--out", f"{folder}/out", "--overwrite"], env) for _ in range(repeats))
+    return {"date": time.strftime("%Y-%m-%d %H:%M"), "parameters": list(keys), "measurements": int(observed.size),
+            "diffwheel_seconds_after_compilation": ours, "diffwheel_iterations": result.iterations,
+            "diffwheel_chi_squared": result.chi_squared, "scipy_seconds": scipy_seconds,
+            "scipy_residual_evaluations": evaluations, "scipy_chi_squared": float(np.sum(theirs.fun ** 2)),
+            "largest_relative_difference_of_the_fitted_values": max(
+                abs(result.values[k] / scipy_values[k] - 1) for k in keys),
+            "speedup_over_scipy": scipy_seconds / ours,
+            "cli_seconds": {"cold_cache": cold, "warm": warm, "warm_with_out": warm_out,
+                            "default_starts": 16, "command": "diffwheel " + " ".join(csv).replace(str(data), "tests.csv")}}
+
+
 def _wall(command: list, env: dict) -> float:
     """Wall time of one process running `command` (it must succeed), s."""
     start = time.perf_counter()
@@ -344,8 +413,20 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="smaller sizes (a 10^5-point sweep)")
     parser.add_argument("--out", default=None,
                         help="results file (default: benchmarks/results.json, or results-quick.json with --quick)")
+    parser.add_argument("--only", choices=("fit",), help="run one benchmark and replace its section in the results")
     args = parser.parse_args(argv)
     out = results_path(args.quick, args.out)
+    if args.only == "fit":
+        results = json.loads(out.read_text()) if out.exists() else {}
+        results["fit"] = fit_seconds()
+        measured = results["fit"]["speedup_over_scipy"]
+        results.setdefault("targets", {})["fit_speedup_over_scipy"] = {
+            "target": TARGETS["fit_speedup_over_scipy"], "measured": measured,
+            "met": measured >= TARGETS["fit_speedup_over_scipy"]}
+        text = json.dumps(results, indent=2)
+        write_text(out, text + "\n")
+        print(json.dumps(results["fit"], indent=2))
+        return 0
     load_before = os.getloadavg()[0]  # the machine may be shared: say how busy it was
     soil, options = dw.build_inputs({})
     devices = jax.device_count()
@@ -375,6 +456,7 @@ def main(argv=None) -> int:
         "scipy": scipy_baseline(20 if args.quick else 200),
         "stages": stage_costs(4096 if args.quick else 16384, soil, options),
         "optimisation": optimisation_seconds(),
+        "fit": fit_seconds(),
         "startup": startup_seconds(),
     }
     results["machine"]["load_average_1min_at_end"] = os.getloadavg()[0]
@@ -394,7 +476,8 @@ def main(argv=None) -> int:
                 "evaluate_cold_over_scipy": results["startup"]["ratios"]["evaluate_cold"],
                 "optimise_warm_over_scipy": results["startup"]["ratios"]["optimise_warm"],
                 "reproduce_warm_seconds": results["startup"]["reproduce_warm"],
-                "evaluate_call_seconds": results["startup"]["evaluate_call_after_first"]}
+                "evaluate_call_seconds": results["startup"]["evaluate_call_after_first"],
+                "fit_speedup_over_scipy": results["fit"]["speedup_over_scipy"]}
     results["targets"] = {k: {"target": TARGETS[k], "measured": v,
                               "met": v <= TARGETS[k] if k in _AT_MOST else v >= TARGETS[k]}
                           for k, v in measured.items()}

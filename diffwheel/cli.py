@@ -20,6 +20,7 @@ import numpy as np
 from ._batch import DEFAULT_CHUNK
 from ._entry import COMMANDS, one_line, overview_parser, warn, warning_line
 from ._evaluate import OUTPUT_QUANTITIES, evaluate
+from ._fit import DEFAULT_STARTS
 from ._io import check_output, figure_suffixes
 from ._params import (
     DEFAULT_SOIL,
@@ -481,7 +482,7 @@ def cmd_fit(args) -> int:
         for k, r in result.residuals.items():
             n = result.noise[k]
             rel = f" ({r['rms_relative']:.1%} of the range)" if r["rms_relative"] is not None else ""
-            print(f"residual {k}: RMS {r['rms']:.4g} {_UNITS[k]}{rel}; noise sd {n['sd']:.4g} "
+            print(f"residual {k}: RMS {r['rms']:.4g} {_UNITS[k]}{rel}; noise sd {n['sd']:.4g} {_UNITS[k]} "
                   f"({'estimated' if n['estimated'] else 'given'})")
         for sentence in result.unidentifiable:
             print(f"unidentifiable: {sentence}")
@@ -581,7 +582,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_model_arguments(p)
     p.add_argument("--prior", action="append", default=[], metavar="KEY=MEAN:SD",
                    help="a Gaussian prior on a fitted key (e.g. phi_deg=32:2 from a shear-box test); repeatable")
-    p.add_argument("--starts", type=int, default=8, help="starts run together, the first at the given soil (default 8)")
+    p.add_argument("--starts", type=int, default=DEFAULT_STARTS,
+                   help=f"starts run together, the first at the given soil, the others around it (default {DEFAULT_STARTS})")
     p.add_argument("--out", metavar="DIR", help="write soil.toml (usable as --soil), fit.json, REPORT.md and fit.png")
     p.add_argument("--json", action="store_true",
                    help="print {parameters: {KEY: {value, stderr}}, converged, residuals: {OUTPUT: {rms, "
