@@ -295,7 +295,10 @@ def fit_seconds(repeats: int = 3) -> dict:
     """A 6-parameter calibration (n, kc, kphi, c, φ, K) to 60 measurements: the 20 rows
     of `tests/fit_data.py` (two wheels, two loads, five slips; drawbar pull, torque,
     sinkage from the SciPy reference at its soil, noise of seed 3 with the noise's sd
-    given, so that both solvers minimise the same χ²), from the paper's soil.
+    given, so that both solvers minimise the same χ²), from halfway (in ln x) between the
+    paper's soil and the truth: from the paper's soil itself one local solve may end in
+    the local minimum with kc → 0, which a multistart fit avoids but a one-start
+    comparison must not time.
 
     `dw.fit` with one start, after compilation (best of `repeats`), against
     `scipy.optimize.least_squares` (MINPACK's Levenberg–Marquardt, 2-point finite
@@ -305,11 +308,14 @@ def fit_seconds(repeats: int = 3) -> dict:
     """
     from scipy.optimize import least_squares
 
+    load_before = os.getloadavg()[0]  # the machine may be shared: say how busy it was
     keys, columns = fit_data.KEYS, fit_data.noisy(fit_data.series(), 3, with_sd=True)
-    start = dw.soil_vector(dw.soil_preset(), keys)
-    dw.fit(columns, keys, starts=1)
-    ours = best_time(lambda: dw.fit(columns, keys, starts=1).chi_squared, repeats)
-    result = dw.fit(columns, keys, starts=1)
+    truth = np.array([fit_data.TRUTH_DEG[k] for k in keys])
+    start = np.sqrt(dw.soil_vector(dw.soil_preset(), keys) * truth)
+    settings = dict(zip(keys, (float(v) for v in start)))
+    dw.fit(columns, keys, starts=1, settings=settings)
+    ours = best_time(lambda: dw.fit(columns, keys, starts=1, settings=settings).chi_squared, repeats)
+    result = dw.fit(columns, keys, starts=1, settings=settings)
 
     rows = list(zip(*(columns[k] for k in ("diameter", "width", "load", "slip"))))
     observed = np.stack([columns[k] for k in fit_data.OUTPUTS], axis=1)
@@ -342,9 +348,10 @@ def fit_seconds(repeats: int = 3) -> dict:
         warm = min(_wall(cli, env) for _ in range(repeats))
         _wall(cli + ["--out", f"{folder}/out"], env)
         warm_out = min(_wall(cli + ["--out", f"{folder}/out", "--overwrite"], env) for _ in range(repeats))
-    return {"date": time.strftime("%Y-%m-%d %H:%M"), "parameters": list(keys), "measurements": int(observed.size),
+    return {"date": time.strftime("%Y-%m-%d %H:%M"),
+            "load_average_1min": {"at_start": load_before, "at_end": os.getloadavg()[0]}, "parameters": list(keys), "measurements": int(observed.size),
             "diffwheel_seconds_after_compilation": ours, "diffwheel_iterations": result.iterations,
-            "diffwheel_chi_squared": result.chi_squared, "scipy_seconds": scipy_seconds,
+            "start": settings, "diffwheel_chi_squared": result.chi_squared, "scipy_seconds": scipy_seconds,
             "scipy_residual_evaluations": evaluations, "scipy_chi_squared": float(np.sum(theirs.fun ** 2)),
             "largest_relative_difference_of_the_fitted_values": max(
                 abs(result.values[k] / scipy_values[k] - 1) for k in keys),
