@@ -346,7 +346,7 @@ class FitResult:
     - `noise`: `{output: {"sd": σ, "estimated": bool}}`: the σ the fit used (an output
       with `_sd` columns: their RMS).
     - `converged`: Levenberg–Marquardt met its tolerance from the best start and an
-      estimated noise settled.
+      estimated noise settled; `message` says which did not.
     - `starts`, `iterations`: starts run; steps of the best one.
     - `chi_squared`: χ² at the fit, priors included; `measurements`: N.
     - `soil`, `options`, `inputs`: the fitted soil, the options, and every soil and option
@@ -364,6 +364,7 @@ class FitResult:
     residuals: dict
     noise: dict
     converged: bool
+    message: str
     starts: int
     iterations: int
     chi_squared: float
@@ -392,7 +393,7 @@ class FitResult:
     def details(self) -> dict:
         """`as_json` and what fit.json adds: the covariance, noise, priors, sources."""
         cov = {a: {b: float(self.covariance[i, j]) for j, b in enumerate(self.keys)} for i, a in enumerate(self.keys)}
-        return {**self.as_json(), "covariance": cov, "noise": self.noise,
+        return {**self.as_json(), "message": self.message, "covariance": cov, "noise": self.noise,
                 "priors": {k: {"mean": m, "sd": s} for k, (m, s) in self.priors.items()},
                 "iterations": int(self.iterations), "chi_squared": self.chi_squared,
                 "measurements": self.measurements, "data": self.data.source, "inputs": self.inputs}
@@ -421,7 +422,8 @@ class FitResult:
                f"{', '.join(self.residuals)} in {self.data.source} ({self.data.rows} rows), by weighted least "
                f"squares with the model's exact Jacobian (Levenberg–Marquardt, {self.starts} starts; "
                f"{'converged' if self.converged else 'NOT converged'}, {self.iterations} steps from the best start; "
-               f"χ² = {self.chi_squared:.4g}).", "",
+               f"χ² = {self.chi_squared:.4g}).", *([] if self.converged else ["", f"**Not converged:** {self.message}."]),
+               "",
                "| parameter | value | standard error | relative | prior |", "|---|---|---|---|---|"]
         for k in self.keys:
             v, s = self.values[k], self.stderr[k]
@@ -766,6 +768,14 @@ def fit(data, fit, *, soil=DEFAULT_SOIL, settings: dict | None = None, priors: d
         residuals[k] = {"rms": rms, "rms_relative": rms / span if span > 0 else None}
         noise[k] = ({"sd": sigma[j], "estimated": True} if j in sigma
                     else {"sd": float(np.sqrt(np.mean(table.sd[m, j] ** 2))), "estimated": False})
+    if not out["success"][best]:
+        message = (f"Levenberg–Marquardt stopped after {int(out['steps'][best])} steps from the best start without "
+                   "meeting its tolerance: the values are the best found, not a minimum (more --starts may help)")
+    elif not settled:
+        message = (f"the estimated noise did not settle in {_NOISE_ROUNDS} rounds of fit and estimate: the standard "
+                   "errors rest on the last estimate")
+    else:
+        message = "converged"
     fitted = soil_from_vector(jnp.asarray(x), base, keys)
     values = {k: float(v) for k, v in zip(keys, x)}
     inputs = {**inputs, **{k: {"value": values[k], "source": f"fit to {table.source}"} for k in keys}}
@@ -774,6 +784,6 @@ def fit(data, fit, *, soil=DEFAULT_SOIL, settings: dict | None = None, priors: d
     return FitResult(
         keys=keys, values=values, stderr={k: float(s) for k, s in zip(keys, stderr)}, covariance=covariance,
         correlation=correlation, unidentifiable=sentences, residuals=residuals, noise=noise,
-        converged=bool(out["success"][best]) and settled, starts=starts, iterations=int(out["steps"][best]),
+        converged=bool(out["success"][best]) and settled, message=message, starts=starts, iterations=int(out["steps"][best]),
         chi_squared=chi2, measurements=count, soil=fitted, options=options, inputs=inputs, data=table,
         predictions=pred, priors=priors)

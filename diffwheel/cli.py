@@ -466,7 +466,7 @@ def cmd_fit(args) -> int:
     if args.out:
         result.write(args.out)
     if not result.converged:
-        warn(f"the fit did not converge in {result.iterations} steps; the values are the best found, not a minimum")
+        warn(f"the fit did not converge: {result.message}")
     if args.json:
         print(json.dumps(result.as_json(), indent=2))
     else:
