@@ -72,6 +72,8 @@ _SINGULAR = 1e-12
 # row sinking past its axle, a soil outside its joint ranges): Levenberg–Marquardt
 # rejects the step that leads there.
 _PENALTY = 1e6
+# A positive parameter fitted below this fraction of its start has collapsed to 0.
+_COLLAPSED = 1e-6
 _MAX_STEPS = 256
 _TOLERANCE = 1e-8
 _NOISE_ROUNDS = 8
@@ -755,6 +757,12 @@ def fit(data, fit, *, soil=DEFAULT_SOIL, settings: dict | None = None, priors: d
     w = weight[: table.rows]
     fisher = np.einsum("rk,rkp,rkq->pq", w**2, jac, jac)
     covariance, correlation, stderr, sentences = _uncertainty(fisher, prior_weight, x, coordinates)
+    # A positive parameter that ran off towards 0: its ln-scale covariance says nothing
+    # about how large it might be (a linearisation at the end of a valley).
+    for c, value, start in zip(coordinates, x, x0):
+        if c.log and value < _COLLAPSED * start:
+            sentences.append(f"{c.key} runs to 0 ({value:.3g}, from {start:.3g} at the start): these data are "
+                             f"explained as well or better without it, and its standard error holds only near 0")
 
     pred = out["pred"][best, : table.rows]
     residuals, noise = {}, {}
