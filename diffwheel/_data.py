@@ -39,7 +39,8 @@ class TestData:
     - `inputs`: `{column: (rows,) float64}` of `INPUT_COLUMNS`.
     - `values`: `(rows, len(MEASURED_OUTPUTS))` measured outputs, NaN where not measured.
     - `sd`: the same shape, the given standard deviations, NaN where none is given.
-    - `lines`: `(rows,)` the line of the file each row was read from (1 is the header).
+    - `lines`: `(rows,)` the line of the file each row was read from (1 is the header;
+      0 for a table that was not a file).
     """
 
     __test__ = False  # not a pytest test class, whatever its name
@@ -69,8 +70,9 @@ class TestData:
         return tuple(k for j, k in enumerate(MEASURED_OUTPUTS) if self.measured[:, j].any())
 
     def where(self, row: int) -> str:
-        """`"SOURCE row R (line L)"`, for messages about one row."""
-        return f"{self.source} row {row + 1} (line {int(self.lines[row])})"
+        """`"SOURCE row R (line L)"` (the line for a file), for messages about one row."""
+        line = int(self.lines[row])
+        return f"{self.source} row {row + 1}" + (f" (line {line})" if line > 0 else "")
 
 
 def _number(text: str):
@@ -102,8 +104,11 @@ def _check_columns(columns, source: str) -> None:
         raise ParameterError(f"{source}: column {orphan!r} without column {orphan.removesuffix(SD_SUFFIX)!r}")
 
 
-def _table(columns: list, cells: list, lines: list, source: str) -> TestData:
-    """Check parsed cells (`cells[row][column]`: float, None for empty, or the bad text)."""
+def _table(columns: list, cells: list, lines: list | None, source: str) -> TestData:
+    """Check parsed cells (`cells[row][column]`: float, None for empty, or the bad text);
+    `lines`: the file's line of each row, None for a table that is not a file."""
+    from_file = lines is not None
+    lines = lines if from_file else [0] * len(cells)
     _check_columns(columns, source)
     if not cells:
         raise ParameterError(f"{source}: no measurements (the table has no rows)")
@@ -114,7 +119,7 @@ def _table(columns: list, cells: list, lines: list, source: str) -> TestData:
     sd = np.full_like(values, np.nan)
 
     def where(r, name):
-        return f"{source} row {r + 1} (line {lines[r]}), column {name}"
+        return f"{source} row {r + 1}{f' (line {lines[r]})' if from_file else ''}, column {name}"
 
     for r, row in enumerate(cells):
         for name in INPUT_COLUMNS:
@@ -193,7 +198,12 @@ def from_columns(table: Mapping, source: str = "data") -> TestData:
     **Returns:** a `TestData`; `ParameterError` as `read_csv`.
     """
     columns = [str(k) for k in table.keys()]
-    arrays = {k: np.asarray(table[k], dtype=float).ravel() for k in columns}
+    arrays = {}
+    for k in table.keys():
+        try:
+            arrays[str(k)] = np.asarray(table[k], dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise ParameterError(f"{source}: column {k!r} is not numeric") from None
     lengths = {len(a) for a in arrays.values()}
     if len(lengths) > 1:
         raise ParameterError(f"{source}: columns of different lengths ({', '.join(f'{k}: {len(a)}' for k, a in arrays.items())})")
@@ -201,8 +211,7 @@ def from_columns(table: Mapping, source: str = "data") -> TestData:
     optional = set(MEASURED_OUTPUTS) | set(SD_COLUMNS)
     cells = [[None if (k in optional and np.isnan(arrays[k][r])) else float(arrays[k][r]) for k in columns]
              for r in range(rows)]
-    # Rows are counted from 1 and "lines" from 2, as if the table had been a CSV file.
-    return _table(columns, cells, list(range(2, rows + 2)), source)
+    return _table(columns, cells, None, source)
 
 
 def load_data(data) -> TestData:

@@ -213,10 +213,10 @@ def test_bad_options_are_one_line_naming_the_option(data_file, capsys, extra, ne
 def test_sd_columns_are_checked_where_the_output_is_measured(tmp_path):
     table = fd.noisy(fd.series(wheels=((0.3, 0.15),), loads=(50.0,), slips=(0.1, 0.3, 0.5)), 0, with_sd=True)
     table["torque_sd"][1] = 0.0
-    with pytest.raises(dw.ParameterError, match=r"row 2 .*torque_sd"):
+    with pytest.raises(dw.ParameterError, match=r"data row 2, column torque_sd"):
         dw.fit(table, ["n"])
     table["torque_sd"][1] = np.nan
-    with pytest.raises(dw.ParameterError, match=r"row 2 .*torque_sd.*empty"):
+    with pytest.raises(dw.ParameterError, match=r"data row 2, column torque_sd: empty"):
         dw.fit(table, ["n"])
 
 
@@ -254,5 +254,5 @@ def test_a_row_sinking_past_its_axle_at_the_fit_is_an_error_naming_it(clean, mon
         return {**out, "status": out["status"].at[:, 1].set(int(dw.Status.SINKS_PAST_AXLE))}
 
     monkeypatch.setattr(_fit, "_solve", sinking_at_the_end)
-    with pytest.raises(dw.ParameterError, match=r"row 2 \(line 3\), column load: at the fitted soil .*axle"):
+    with pytest.raises(dw.ParameterError, match=r"data row 2, column load: at the fitted soil .*axle"):
         dw.fit(fd.noisy(clean, 0), fd.KEYS, starts=STARTS)
