@@ -8,7 +8,9 @@ optional Gaussian priors x_j ~ N(μ_j, s_j²), the fitted x minimises
 
     χ²(x) = Σ_rk ((f_k(x) − y_rk)/σ_rk)² + Σ_j ((x_j − μ_j)/s_j)²,
 
-by Levenberg–Marquardt (optimistix) from several starts at once (vmapped), in
+by Levenberg–Marquardt (`levenberg_marquardt`, here rather than optimistix's, whose
+solver traces the residual into its program several times and so compiles several times
+longer, for the same minima) from several starts at once (vmapped), in
 coordinates u where each parameter is unbounded: t = ln x for a parameter whose range
 starts at or above 0, t = x otherwise, then a smooth map of u onto t's range (a logistic
 between two finite ends, a softplus against one; the identity far from an end). The
