@@ -14,11 +14,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._elementary import cos, sin_cos
+from ._elementary import cos, sin, sin_cos
 from ._implicit import implicit_root
 from ._params import Options, Soil, Wheel
-from ._quadrature import clustered_rule
-from ._stress import equivalent_angle, rolling_shear_displacement
+from ._quadrature import clustered_rule, gauss_legendre
+from ._stress import (
+    equivalent_angle,
+    lateral_shear_displacement,
+    passive_pressure,
+    passive_pressure_coefficients,
+    rolling_shear_displacement,
+)
 
 
 class Status(enum.IntEnum):
@@ -103,8 +109,41 @@ def rim_stresses(theta, theta_f, wheel: Wheel, soil: Soil, slip, options: Option
     inside = (theta >= options.theta_r) & (theta <= theta_f)
     sigma = options.pressure.stress(jnp.cos(theta_e) - jnp.cos(theta_f), wheel, soil, soil.sinkage_exponent(slip))
     sigma = jnp.where(inside, sigma, 0.0)
-    j = rolling_shear_displacement(theta, theta_f, slip, wheel.radius)
+    # A grousered wheel's τ is the shear at its grouser tips (`grouser_terms`).
+    tip_ratio = 1.0 + wheel.grousers[0] / wheel.radius if wheel.grousered else None
+    j = rolling_shear_displacement(theta, theta_f, slip, wheel.radius, tip_ratio)
     return sigma, jnp.where(inside, options.shear.stress(sigma, j, soil, soil.K), 0.0)
+
+
+def grouser_terms(cos_theta, theta_f, wheel: Wheel, soil: Soil):
+    """The grouser model at the rim nodes (docs/model.md, "Grousers"), for a grousered wheel.
+
+    Two effects of N_g grousers of height h_g (the two conventional models of a grouser
+    wheel, Higa et al. 2019; the shear radius after Ding et al. 2011):
+
+    - the soil shears at the grouser tips, on the cylinder of radius r_s = r + h_g = q·r:
+      the shear displacement there is j = r[q(θf − θ) − (1 − i)(sin θf − sin θ)] (the
+      tips move at q·rω, the centre at r(1 − i)ω), and the shear stress τ acts on
+      r_s·B dθ at lever r_s;
+    - each grouser in contact cuts the soil as a blade from the rim's depth
+      d(θ) = r(cos θ − cos θf) down to d + h_g, with the passive pressure of Eq. 11:
+      ΔP = p(d + h_g) − p(d) = h_g[α + β(2d + h_g)] per unit width (α = 0.67·c·Kpc,
+      β = 0.5·γ·Kpγ), mobilised by the fraction 1 − exp(−j/K) of the tip shear; smeared
+      over the contact at N_g/2π grousers per radian, a tangential force
+      g(θ) = (N_g/2π)·B·ΔP·(1 − exp(−j/K)) per radian at lever r + h_g/2.
+
+    **Arguments:** `cos_theta`: cosines of the rim nodes; `theta_f`, rad; `wheel`, `soil`.
+
+    **Returns:** `(h_g/r, thrust, lever)`: thrust = g/(r·B) before the mobilised fraction,
+    Pa, at each node; lever = (r + h_g/2)/r. h_g/r and thrust are exactly 0 at h_g = 0.
+    """
+    r = wheel.radius
+    height, count = wheel.grousers
+    relative = height / r
+    alpha, beta = passive_pressure_coefficients(soil)
+    depth = jnp.maximum(cos_theta - cos(theta_f), 0.0)  # d/r; a rim above the soil cuts none
+    thrust = (count * (relative / (2.0 * np.pi))) * (alpha + beta * (2.0 * r * depth + height))
+    return relative, thrust, 1.0 + 0.5 * relative
 
 
 def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nodes: int | None = None):
@@ -113,6 +152,11 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
     - vertical: W = r·B ∫ (σ cos θ + τ sin θ) dθ, N
     - horizontal: r·B ∫ (τ cos θ − σ sin θ) dθ (drawbar pull before bulldozing), N
     - torque: T = r²·B ∫ τ dθ, N·m
+
+    For a grousered wheel (`Wheel.grousered`) the tangential stress τ becomes
+    τ_t = τ·q + g/(r·B) in W and the pull, and τ·q² + g/(r·B)·(r + h_g/2)/r in T, with
+    τ at the grouser tips (`grouser_terms`): the shear on the tip cylinder r_s = q·r and
+    the grousers' thrust g.
 
     `nodes` overrides `options.nodes` (the solve's first steps use a coarser rule).
 
@@ -124,12 +168,76 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
     sin, cos = sin_cos(theta)
     sigma = rim_radial_stress(cos[:nodes], theta_f, slip, wheel, soil, options)
     j = rolling_shear_displacement(theta, theta_f, slip, wheel.radius)
-    tau = options.shear.stress(sigma, j, soil, soil.K)
+    if wheel.grousered:
+        # Each grouser term is added to the smooth rim's expression as a product with a
+        # factor that is exactly 0 at h_g = 0, so that a grousered wheel of height 0 gives
+        # the smooth rim's integrals bit for bit (whatever XLA fuses or contracts).
+        relative, thrust, lever = grouser_terms(cos, theta_f, wheel, soil)
+        j = j + wheel.grousers[0] * (theta_f - theta)        # r[q(θf − θ) − ...], q = 1 + h_g/r
+        mobilised = options.shear.mobilised(j, soil.K)
+        tau = options.shear.strength(sigma, soil) * mobilised
+        thrust = thrust * mobilised
+        # τ·q + g/(rB) in W and P_D; τ·q² + g/(rB)·(r + h_g/2)/r in T.
+        tau, tau_torque = tau + (tau * relative + thrust), tau + (tau * (relative * (2.0 + relative)) + thrust * lever)
+    else:
+        tau = options.shear.stress(sigma, j, soil, soil.K)
+        tau_torque = tau
     rb = wheel.radius * wheel.width
     vertical = rb * jnp.sum(weight * (sigma * cos + tau * sin))
     horizontal = rb * jnp.sum(weight * (tau * cos - sigma * sin))
-    torque = rb * wheel.radius * jnp.sum(weight * tau)
+    torque = rb * wheel.radius * jnp.sum(weight * tau_torque)
     return vertical, horizontal, torque
+
+
+def lateral_integrals(theta_f, wheel: Wheel, soil: Soil, slip, slip_angle, options: Options):
+    """Lateral force and aligning moment of a wheel travelling at slip angle β_s
+    (Ishigami et al. 2007), for scalar inputs.
+
+    - rim: τ_y = (c + σ tan φ)(1 − exp(−j_y/K_lat)), j_y = r(1 − i)(θf − θ) tan β_s
+      (`lateral_shear_displacement`), on r_s·B dθ (r_s = r + h_g, r when smooth):
+      F_τ = r_s·B ∫ τ_y dθ, at x = r_s sin θ ahead of the axle;
+    - leading side wall: the passive pressure p(H) of Eq. 11 on the submerged disc,
+      H(x) = √(r² − x²) − r cos θf deep at x = r sin α, α ∈ [θr, θf], mobilised by the
+      soil's lateral displacement beside the wall, j_w = (x_f − x) tan β_s:
+      F_w = ∫ p(H)(1 − exp(−j_w/K_lat)) dx;
+    - F_y = F_τ + F_w, N, the soil's force against the side-slip (> 0 for β_s > 0);
+    - M_z = −∫ x dF_y, N·m: positive (aligning) when the lateral force acts behind the
+      axle, where it turns the wheel towards its direction of travel.
+
+    σ is the rolling stress (Eqs. 3–4); the vertical balance does not involve τ_y
+    (Ishigami et al.'s F_z), so θf is the straight wheel's at the same slip.
+
+    **Returns:** `(lateral_force, aligning_moment)`.
+    """
+    # Behind a barrier, XLA cannot merge these nodes with the rolling or steering ones, so
+    # that their programs, and results, stay those of the straight wheel.
+    theta_f, wheel, soil, slip, slip_angle, options = jax.lax.optimization_barrier(
+        (theta_f, wheel, soil, slip, slip_angle, options))
+    nodes = options.nodes
+    r = wheel.radius
+    theta_m = max_stress_angle(theta_f, slip, soil)
+    theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, nodes)
+    sin_theta, cos_theta = sin_cos(theta)
+    sigma = rim_radial_stress(cos_theta[:nodes], theta_f, slip, wheel, soil, options)
+    tan_beta = jnp.tan(slip_angle)
+    j_y = lateral_shear_displacement(theta, theta_f, slip, r, tan_beta)
+    tau_y = options.shear.stress(sigma, j_y, soil, soil.K_lateral)
+    shear_radius = r + wheel.grousers[0] if wheel.grousered else r
+    shear_force = shear_radius * wheel.width * jnp.sum(weight * tau_y)
+    shear_moment = shear_radius**2 * wheel.width * jnp.sum(weight * tau_y * sin_theta)
+    # The side wall, x = r sin α: the integrand is analytic in α (plain Gauss–Legendre).
+    u, w = gauss_legendre(nodes)
+    theta_r = options.theta_r
+    alpha = theta_r + (theta_f - theta_r) * u
+    sin_alpha, cos_alpha = sin_cos(alpha)
+    half_sum, half_difference = 0.5 * (theta_f + alpha), 0.5 * (theta_f - alpha)
+    depth = 2.0 * r * sin(half_sum) * sin(half_difference)          # r(cos α − cos θf)
+    travel = 2.0 * r * cos(half_sum) * sin(half_difference)         # x_f − x = r(sin θf − sin α)
+    pressure = passive_pressure(depth, soil) * options.shear.mobilised(travel * tan_beta, soil.K_lateral)
+    dx = (theta_f - theta_r) * w * r * cos_alpha
+    wall_force = jnp.sum(dx * pressure)
+    wall_moment = jnp.sum(dx * pressure * r * sin_alpha)
+    return shear_force + wall_force, -(shear_moment + wall_moment)
 
 
 def load_capacity(theta_f, wheel: Wheel, soil: Soil, slip, options: Options = Options()):
@@ -156,11 +264,14 @@ def bekker_entry_angle(wheel: Wheel, soil: Soil, load, slip, options: Options = 
 
 
 def _load_balance(theta_f, params):
-    """The load-balance residual W(θf) − W of Eq. 8 (N) and the other two rim integrals
-    (horizontal, torque) at θf: the system `_entry_angle` solves and differentiates."""
-    wheel, soil, load, slip, options = params
+    """The load-balance residual W(θf) − W of Eq. 8 (N) and the outputs at θf: the other
+    two rim integrals (horizontal, torque) and, at a slip angle, the lateral force and
+    aligning moment (`lateral_integrals`): the system `_entry_angle` solves and
+    differentiates. The lateral stresses do not enter the residual."""
+    wheel, soil, load, slip, options, slip_angle = params
     vertical, horizontal, torque = rim_integrals(theta_f, wheel, soil, slip, options)
-    return vertical - load, (horizontal, torque)
+    lateral = () if slip_angle is None else lateral_integrals(theta_f, wheel, soil, slip, slip_angle, options)
+    return vertical - load, (horizontal, torque, *lateral)
 
 
 def _secant_solve(params):
@@ -174,10 +285,11 @@ def _secant_solve(params):
     steps use a coarse rule (`_COARSE_NODES`); they only need to bring the iterate near
     the root.
 
-    Returns (θf, (horizontal, torque), g): the other rim integrals at the solution, and
-    g at the last evaluation.
+    Returns (θf, outputs, g): the outputs of `_load_balance` at the solution (the other
+    rim integrals extrapolated to it, the lateral ones evaluated there), and g at the last
+    evaluation.
     """
-    wheel, soil, load, slip, options = params
+    wheel, soil, load, slip, options, slip_angle = params
 
     def evaluate(x, nodes=None):
         vertical, horizontal, torque = rim_integrals(jnp.exp(x), wheel, soil, slip, options, nodes)
@@ -235,7 +347,8 @@ def _secant_solve(params):
     theta_f = jnp.exp(x)
     converged = jnp.abs(g) <= _TOLERANCE
     solved = jnp.where(converged, jnp.exp(x - g / slope), theta_f)
-    return solved, (horizontal + dh * (solved - theta_f), torque + dt * (solved - theta_f)), g
+    lateral = () if slip_angle is None else lateral_integrals(solved, wheel, soil, slip, slip_angle, options)
+    return solved, (horizontal + dh * (solved - theta_f), torque + dt * (solved - theta_f), *lateral), g
 
 
 _entry_angle = implicit_root(_secant_solve, _load_balance)
@@ -268,12 +381,17 @@ class Contact(eqx.Module):
     status: jax.Array
 
 
-def solve_rolling(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()):
-    """The contact state and the two other rim integrals at the solution.
+def solve_rolling(wheel: Wheel, soil: Soil, load, slip, options: Options = Options(), slip_angle=None):
+    """The contact state and the outputs of the rim at the solution.
 
-    **Returns:** `(Contact, horizontal, torque)`: see `contact` and `rim_integrals`.
+    **Arguments:** as `contact`, and `slip_angle` β_s, rad (None: the straight wheel, no
+    lateral outputs computed).
+
+    **Returns:** `(Contact, horizontal, torque, lateral)`: see `contact` and
+    `rim_integrals`; `lateral` is `(lateral_force, aligning_moment)` of
+    `lateral_integrals`, or None without a slip angle.
     """
-    theta_f, (horizontal, torque), g = _entry_angle((wheel, soil, load, slip, options))
+    theta_f, (horizontal, torque, *lateral), g = _entry_angle((wheel, soil, load, slip, options, slip_angle))
     theta_r = options.theta_r
     converged = jnp.abs(g) <= _TOLERANCE
     sinks = (theta_f >= _AXLE * (1 - 1e-12)) & (g < 0)
@@ -289,7 +407,7 @@ def solve_rolling(wheel: Wheel, soil: Soil, load, slip, options: Options = Optio
         residual=g,
         status=status.astype(jnp.int32),
     )
-    return state, horizontal, torque
+    return state, horizontal, torque, (tuple(lateral) if lateral else None)
 
 
 def contact(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()) -> Contact:

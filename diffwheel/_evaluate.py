@@ -11,7 +11,14 @@ from ._contact import Status, load_capacity
 from ._indices import comprehensive_index, steering_index, traction_index
 from ._params import Options, ParameterError, Soil, Wheel, check_value, ensure_in_range
 from ._registry import Quantity
-from ._rolling import RollingPerformance, check_operating_point, raise_on_status, require_one_point, rolling_performance
+from ._rolling import (
+    RollingPerformance,
+    check_operating_point,
+    check_slip_angle,
+    raise_on_status,
+    require_one_point,
+    rolling_performance,
+)
 from ._steering import SteeringMoment, steering_moment_parts
 
 DEFAULT_YAW_DEG = 25.0
@@ -27,6 +34,8 @@ OUTPUT_QUANTITIES = {q.key: q for q in (
     Quantity("drawbar_pull", "N", "P_D", "drawbar pull, net of bulldozing when it is on (Eq. 9)"),
     Quantity("bulldozing_resistance", "N", "R_B", "bulldozing resistance (Eqs. 11–12)"),
     Quantity("torque", "N m", "T", "driving torque (Eq. 10)"),
+    Quantity("lateral_force", "N", "F_y", "lateral force against the side-slip (Ishigami et al. 2007)"),
+    Quantity("aligning_moment", "N m", "M_z", "self-aligning moment of the lateral force"),
     Quantity("steering_moment", "N m", "M", "steering resistance moment (Eq. 26)"),
     Quantity("steering_moment_shear", "N m", "Mτ", "rim shear moment (Eq. 16)"),
     Quantity("steering_moment_longitudinal", "N m", "M_long", "bulldozing at the rim's ends (Eq. 18)"),
@@ -43,7 +52,8 @@ class Performance(eqx.Module):
 
     **Fields:**
 
-    - `rolling`: `RollingPerformance` (θf, θm, sinkage, drawbar pull, bulldozing, torque).
+    - `rolling`: `RollingPerformance` (θf, θm, sinkage, drawbar pull, bulldozing, torque,
+      lateral force, aligning moment).
     - `steering`: `SteeringMoment` (its four parts; `.total` is M).
     - `psi`, `eta_s`, `chi`: the indices Ψ, η_s, χ (Table 2, Eq. 27).
     """
@@ -63,7 +73,8 @@ class Performance(eqx.Module):
         r, s = self.rolling, self.steering
         return {"theta_f": r.theta_f, "theta_m": r.theta_m, "sinkage": r.sinkage,
                 "drawbar_pull": r.drawbar_pull, "bulldozing_resistance": r.bulldozing_resistance,
-                "torque": r.torque, "steering_moment": s.total,
+                "torque": r.torque, "lateral_force": r.lateral_force, "aligning_moment": r.aligning_moment,
+                "steering_moment": s.total,
                 **{f"steering_moment_{part}": getattr(s, part) for part in _PARTS},
                 "psi": self.psi, "eta_s": self.eta_s, "chi": self.chi}
 
@@ -82,9 +93,9 @@ class Performance(eqx.Module):
         return convert(self.as_dict())
 
 
-def _model(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options) -> Performance:
+def _model(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options, slip_angle=None) -> Performance:
     """The whole model, unchecked: infeasible points carry a status."""
-    rolling = rolling_performance(wheel, soil, load, slip, options, throw=False)
+    rolling = rolling_performance(wheel, soil, load, slip, options, slip_angle=slip_angle, throw=False)
     steering = steering_moment_parts(rolling.contact, wheel, soil, yaw, options)
     psi = traction_index(rolling.drawbar_pull, rolling.torque, load, slip, wheel.diameter,
                          options.psi_slip_power)
@@ -103,22 +114,25 @@ def _concrete_point(*values) -> bool:
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(values))
 
 
-def evaluate(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Options(), *,
+def evaluate(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Options(), *, slip_angle=None,
              throw: bool = True) -> Performance:
     """Rolling performance, steering resistance moment and the indices Ψ, η_s, χ.
 
-    The wheel rolls at slip i under load W (Eqs. 1–12); stopped there, it yaws by β
-    (Eqs. 13–26); the indices follow (Table 2, Eq. 27). jit-, vmap- and grad-compatible
-    in every argument.
+    The wheel rolls at slip i under load W (Eqs. 1–12), smooth or grousered (`Wheel`),
+    straight or at a slip angle β_s (lateral force and aligning moment, Ishigami et al.
+    2007); stopped there, it yaws by β (Eqs. 13–26); the indices follow (Table 2, Eq. 27).
+    jit-, vmap- and grad-compatible in every argument.
 
     **Arguments:**
 
-    - `wheel`: diameter and width, m.
+    - `wheel`: diameter and width, m, and the grousers (height, m, and count).
     - `soil`: soil parameters.
     - `load`: vertical load W, N (> 0).
-    - `slip`: slip ratio i, 0 <= i < 1.
+    - `slip`: slip ratio i, 0 <= i < 1 (longitudinal, along the wheel's heading).
     - `yaw`: steering yaw angle β, rad, 0 < β < π/2 (the paper: 25°).
     - `options`: model readings (`Options()` is the reference).
+    - `slip_angle`: slip angle β_s of the travel, rad, 0 <= β_s <= 45° (None, the
+      default: straight, with the lateral outputs 0 and left out of the program).
     - `throw`: what an input out of range or an infeasible point (`Status`) does. True:
       an error naming the parameter — at concrete inputs a `ParameterError` (the largest
       load the wheel carries, where it sinks past its axle), computed by one compiled
@@ -130,17 +144,19 @@ def evaluate(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Optio
     call: batch with `jax.vmap`, or grids with `dw.sweep`).
     """
     if not throw:
-        return _model(wheel, soil, load, slip, yaw, options)
-    if not _concrete_point(wheel, soil, load, slip, yaw, options):
-        wheel, load, slip = check_operating_point(load, slip, wheel, soil, options, yaw=yaw)
+        return _model(wheel, soil, load, slip, yaw, options, slip_angle)
+    if not _concrete_point(wheel, soil, load, slip, yaw, options, slip_angle):
+        wheel, load, slip = check_operating_point(load, slip, wheel, soil, options, yaw=yaw, slip_angle=slip_angle)
         yaw = ensure_in_range(yaw, "yaw_deg", scale=180.0 / np.pi)
-        out = _model(wheel, soil, load, slip, yaw, options)
+        out = _model(wheel, soil, load, slip, yaw, options, check_slip_angle(slip_angle))
         return raise_on_status(out, out.status)
-    require_one_point(wheel=wheel, soil=soil, options=options, load=load, slip=slip, yaw=yaw)
+    require_one_point(wheel=wheel, soil=soil, options=options, load=load, slip=slip, yaw=yaw, slip_angle=slip_angle)
     check_value("load", load)
     check_value("slip", slip)
     check_value("yaw_deg", np.degrees(yaw))
-    out = _model_jit(wheel, soil, load, slip, yaw, options)
+    if slip_angle is not None:
+        check_value("slip_angle_deg", np.degrees(slip_angle))
+    out = _model_jit(wheel, soil, load, slip, yaw, options, slip_angle)
     status = int(out.status)
     if status == Status.SINKS_PAST_AXLE:
         most = float(_capacity_jit(0.5 * np.pi, wheel, soil, slip, options))

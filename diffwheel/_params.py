@@ -75,6 +75,8 @@ def _check_fields(module) -> None:
     range, a whole number against its choices, a flag for being a bool."""
     for q in quantities(type(module)).values():
         value = getattr(module, q.name)
+        if value is None:  # an optional input left out (a smooth wheel's grousers)
+            continue
         if q.bound is not None:
             check_value(q.key, value, scale=180 / math.pi if q.degrees else 1.0)
         elif q.kind is bool and not isinstance(value, bool):
@@ -83,10 +85,18 @@ def _check_fields(module) -> None:
             raise ParameterError(f"{q.key} must be one of {', '.join(map(str, q.choices))}, got {value!r}")
 
 
-def _f(*args, **kw):
-    """A float64 field; positional arguments are its `quantity`."""
+def _f(*args, optional: bool = False, **kw):
+    """A float64 field; positional arguments are its `quantity`. An `optional` field may
+    be None (left out), which is not a pytree leaf: the model then leaves out its terms
+    when it is traced, rather than computing terms that vanish."""
     metadata = quantity(*args, **kw.pop("q", {})) if args else {}
-    return eqx.field(converter=lambda v: jnp.asarray(v, dtype=jnp.float64), metadata=metadata, **kw)
+    if optional:
+        def convert(v):
+            return None if v is None else jnp.asarray(v, dtype=jnp.float64)
+    else:
+        def convert(v):
+            return jnp.asarray(v, dtype=jnp.float64)
+    return eqx.field(converter=convert, metadata=metadata, **kw)
 
 
 # Soil ranges are what published soils span with a wide margin, not mathematical limits:
@@ -157,17 +167,30 @@ class Soil(eqx.Module):
         return self.n + self.n1 * slip
 
 
+# Grousers of flight and prototype wheels are 5–20 mm high (MER, Yutu, Pragyan, Rashid),
+# a few dozen around the rim. The grouser model treats them as thin blades, small beside
+# the radius: 0.1 m and 200 allow a wide margin, not a mathematical limit.
 class Wheel(eqx.Module):
-    """A rigid cylindrical wheel.
+    """A rigid cylindrical wheel, smooth or with grousers.
 
     **Arguments:**
 
     - `diameter`: D, m.
     - `width`: B, m.
+    - `grouser_height`: h_g, m (None, the default: a smooth rim; 0 gives the same results).
+    - `grouser_count`: N_g, grousers around the rim (a real number: it enters through the
+      grouser density N_g/2π per radian; None: 0).
+
+    A wheel with either grouser field given is a grousered wheel (the other one then 0);
+    the grouser model is `_contact.grouser_terms` (docs/model.md, "Grousers").
     """
 
     diameter: jax.Array = _f("diameter", "m", "D", "wheel diameter", 0, None, "()")
     width: jax.Array = _f("width", "m", "B", "wheel width", 0, None, "()")
+    grouser_height: jax.Array | None = _f("grouser_height", "m", "h_g", "grouser height (0: smooth rim)", 0, 0.1,
+                                          optional=True, default=None)
+    grouser_count: jax.Array | None = _f("grouser_count", "1", "N_g", "number of grousers around the rim",
+                                         0, 200, optional=True, default=None)
 
     def __check_init__(self):
         _check_fields(self)
@@ -175,6 +198,25 @@ class Wheel(eqx.Module):
     @property
     def radius(self) -> jax.Array:
         return 0.5 * self.diameter
+
+    @property
+    def grousered(self) -> bool:
+        """Whether the wheel has grouser inputs (either field given); decided by the
+        pytree's structure, so that a smooth wheel's programs carry no grouser terms."""
+        return self.grouser_height is not None or self.grouser_count is not None
+
+    @property
+    def grousers(self):
+        """`(h_g, N_g)`, m and –, with 0 for a field left out (a grousered wheel only)."""
+        def given(v):
+            return jnp.zeros((), jnp.float64) if v is None else v
+        return given(self.grouser_height), given(self.grouser_count)
+
+    def replace(self, **fields) -> "Wheel":
+        """A copy with some fields (`diameter`, `width`, `grouser_height`, `grouser_count`)
+        replaced; None leaves a grouser field out."""
+        values = {f: getattr(self, f) for f in ("diameter", "width", "grouser_height", "grouser_count")}
+        return Wheel(**{**values, **fields})
 
 
 def _choice(key, symbol, doc, laws=None, kind=str, choices=(), **kw):
@@ -229,6 +271,10 @@ OPERATING_QUANTITIES = {q.key: q for q in (
     _operating("load", "N", "W", "vertical load", 0, None, "()"),
     _operating("slip", "1", "i", "slip ratio (Eq. 2)", 0, 1, "[)"),
     _operating("yaw_deg", "rad", "β", "steering yaw angle", 0, 90, "()", field="yaw", degrees=True),
+    # tan β_s grows without bound towards 90°; Ishigami et al. (2007) test up to 30° and
+    # the model's side-slip kinematics assume the wheel still rolls mainly forward.
+    _operating("slip_angle_deg", "rad", "β_s", "slip angle of the travel to the wheel's heading (Ishigami et al. 2007)",
+               0, 45, "[]", field="slip_angle", degrees=True),
 )}
 WHEEL_QUANTITIES = quantities(Wheel)
 SOIL_QUANTITIES = quantities(Soil)

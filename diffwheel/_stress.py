@@ -23,13 +23,32 @@ def equivalent_angle(theta, theta_f, theta_m, theta_r):
     return jnp.where(theta >= theta_m, theta, rear)
 
 
-def rolling_shear_displacement(theta, theta_f, slip, radius):
+def rolling_shear_displacement(theta, theta_f, slip, radius, tip_ratio=None):
     """Shear displacement of the soil under a rolling rim (Eq. 7), m.
 
     j(θ) = r[(θf − θ) − (1 − i)(sin θf − sin θ)], for rim angles |θ| <= π/2; both sines
     by the polynomial (`_elementary`: XLA evaluates sin θf at every node).
+
+    With `tip_ratio` q = r_s/r, the displacement at the grouser tips, radius r_s = r + h_g,
+    of a wheel whose centre advances at r(1 − i)ω: j = r[q(θf − θ) − (1 − i)(sin θf − sin θ)]
+    (docs/model.md, "Grousers"). Written so that q = 1 gives Eq. 7's value bit for bit.
     """
-    return radius * ((theta_f - theta) - (1.0 - slip) * (_elementary.sin(theta_f) - _elementary.sin(theta)))
+    arc = theta_f - theta
+    if tip_ratio is not None:
+        arc = arc * tip_ratio
+    return radius * (arc - (1.0 - slip) * (_elementary.sin(theta_f) - _elementary.sin(theta)))
+
+
+def lateral_shear_displacement(theta, theta_f, slip, radius, tan_slip_angle):
+    """Lateral shear displacement under the rim of a wheel travelling at slip angle β_s
+    (Ishigami et al. 2007, Eq. 11), m.
+
+    j_y(θ) = r(1 − i)(θf − θ) tan β_s: the wheel's centre moves sideways at
+    v_y = v_x tan β_s = r(1 − i)ω tan β_s while a rim point travels from θf to θ, which
+    takes (θf − θ)/ω. The shear radius does not enter: the lateral motion is the wheel's
+    translation.
+    """
+    return radius * (1.0 - slip) * (theta_f - theta) * tan_slip_angle
 
 
 def bearing_factors(phi):
