@@ -25,14 +25,19 @@ from ._params import (
     NUMERIC_KEYS,
     NUMERIC_SOIL_KEYS,
     OPTION_QUANTITIES,
+    POINT_QUANTITIES,
     SOIL_QUANTITIES,
+    WHEEL_QUANTITIES,
     Options,
     ParameterError,
     Soil,
     Wheel,
 )
 
-OPERATING_INPUTS = ("diameter", "width", "load", "slip", "yaw")
+OPERATING_INPUTS = tuple(POINT_QUANTITIES)
+# The inputs a point may leave out (the grousers, the slip angle): the model then leaves
+# their terms out of its program.
+OPTIONAL_INPUTS = tuple(k for k, q in POINT_QUANTITIES.items() if q.optional)
 # The model fields a point may vary: the numeric soil and option keys (`NUMERIC_KEYS`).
 SOIL_INPUTS = tuple(SOIL_QUANTITIES[k].name for k in NUMERIC_SOIL_KEYS)
 OPTION_INPUTS = tuple(q.name for k, q in OPTION_QUANTITIES.items() if k in NUMERIC_KEYS)
@@ -51,16 +56,17 @@ def point_outputs(values: dict, soil: Soil, options: Options) -> dict:
 
     **Arguments:**
 
-    - `values`: mapping with every OPERATING_INPUTS key (SI, yaw in rad) and optionally
-      soil or option fields that replace those of `soil` and `options`.
+    - `values`: mapping with every OPERATING_INPUTS key but the OPTIONAL_INPUTS (SI, angles
+      in rad) and optionally soil or option fields that replace those of `soil` and `options`.
     - `soil`, `options`: the fixed inputs.
     """
     soil = eqx.tree_at(lambda s: [getattr(s, k) for k in SOIL_INPUTS if k in values], soil,
                        [jnp.asarray(values[k], jnp.float64) for k in SOIL_INPUTS if k in values])
     options = eqx.tree_at(lambda o: [getattr(o, k) for k in OPTION_INPUTS if k in values], options,
                           [jnp.asarray(values[k], jnp.float64) for k in OPTION_INPUTS if k in values])
-    wheel = Wheel(values["diameter"], values["width"])
-    perf = evaluate(wheel, soil, values["load"], values["slip"], values["yaw"], options, throw=False)
+    wheel = Wheel(**{q.name: values.get(q.name) for q in WHEEL_QUANTITIES.values()})
+    perf = evaluate(wheel, soil, values["load"], values["slip"], values["yaw"], options,
+                    slip_angle=values.get("slip_angle"), throw=False)
     return {**perf.outputs(), "status": perf.status}
 
 
@@ -193,7 +199,7 @@ def evaluate_many(values: dict, soil: Soil, options: Options = Options(), chunk:
     **Arguments:**
 
     - `values`: mapping of VARIABLES names to arrays (or scalars) that broadcast to one
-      shape; OPERATING_INPUTS are required (SI units, yaw in rad).
+      shape; OPERATING_INPUTS are required but the OPTIONAL_INPUTS (SI units, angles in rad).
     - `soil`, `options`: inputs shared by every point.
     - `chunk`: points per device per compiled call; memory is O(chunk).
     - `on_chunk`: optional callback `(done, total)` after each chunk (progress bars).
@@ -204,7 +210,7 @@ def evaluate_many(values: dict, soil: Soil, options: Options = Options(), chunk:
     unknown = set(values) - set(VARIABLES)
     if unknown:
         raise ParameterError(f"unknown input {sorted(unknown)[0]!r}; known: {', '.join(VARIABLES)}")
-    missing = [k for k in OPERATING_INPUTS if k not in values]
+    missing = [k for k in OPERATING_INPUTS if k not in values and k not in OPTIONAL_INPUTS]
     if missing:
         raise ParameterError(f"{missing[0]} must be given")
     arrays = np.broadcast_arrays(*[np.asarray(values[k], dtype=np.float64) for k in values])

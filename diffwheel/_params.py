@@ -89,7 +89,7 @@ def _f(*args, optional: bool = False, **kw):
     """A float64 field; positional arguments are its `quantity`. An `optional` field may
     be None (left out), which is not a pytree leaf: the model then leaves out its terms
     when it is traced, rather than computing terms that vanish."""
-    metadata = quantity(*args, **kw.pop("q", {})) if args else {}
+    metadata = quantity(*args, **kw.pop("q", {}), **({"optional": True} if optional else {})) if args else {}
     if optional:
         def convert(v):
             return None if v is None else jnp.asarray(v, dtype=jnp.float64)
@@ -274,9 +274,12 @@ OPERATING_QUANTITIES = {q.key: q for q in (
     # tan β_s grows without bound towards 90°; Ishigami et al. (2007) test up to 30° and
     # the model's side-slip kinematics assume the wheel still rolls mainly forward.
     _operating("slip_angle_deg", "rad", "β_s", "slip angle of the travel to the wheel's heading (Ishigami et al. 2007)",
-               0, 45, "[]", field="slip_angle", degrees=True),
+               0, 45, "[]", field="slip_angle", degrees=True, optional=True),
 )}
 WHEEL_QUANTITIES = quantities(Wheel)
+# The inputs of one point besides the soil and options, by model name (SI, angles in rad),
+# in the order sweeps take them as dimensions: the wheel's fields, then the operating point.
+POINT_QUANTITIES = {q.name: q for q in (*WHEEL_QUANTITIES.values(), *OPERATING_QUANTITIES.values())}
 SOIL_QUANTITIES = quantities(Soil)
 OPTION_QUANTITIES = quantities(Options)
 SETTABLE_QUANTITIES = {**SOIL_QUANTITIES, **OPTION_QUANTITIES}

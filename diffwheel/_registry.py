@@ -56,6 +56,8 @@ class Quantity:
       `phi_deg`); `degrees`: the key is in degrees and the field in radians.
     - `kind`: `float`, `int`, `bool` or `str`; `choices`: the allowed values of an int
       or str (a law's name).
+    - `optional`: an input a point may leave out (None), whose terms the model then
+      leaves out (the grousers, the slip angle).
     """
 
     key: str
@@ -67,6 +69,7 @@ class Quantity:
     degrees: bool = False
     kind: type = float
     choices: tuple = ()
+    optional: bool = False
 
     @property
     def name(self) -> str:

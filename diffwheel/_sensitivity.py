@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -24,63 +25,93 @@ from ._params import (
 from ._registry import display_unit
 
 SENSITIVITY_OUTPUTS = ("chi", "psi", "eta_s", "drawbar_pull", "torque", "steering_moment", "sinkage")
+# At a slip angle, also the lateral outputs.
+LATERAL_OUTPUTS = ("lateral_force", "aligning_moment")
 # The inputs, in the units users give them (φ, β in degrees): geometry, the operating
-# point, and every numeric soil key.
+# point, and every numeric soil key; the optional ones (grousers, slip angle) only where
+# the point has them.
 _INPUT_QUANTITIES = {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES, **{k: SOIL_QUANTITIES[k] for k in NUMERIC_SOIL_KEYS}}
-SENSITIVITY_INPUTS = tuple(_INPUT_QUANTITIES)
+_POINT_KEYS = tuple(k for k in {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES})
+SENSITIVITY_INPUTS = tuple(k for k, q in _INPUT_QUANTITIES.items() if not q.optional)
 
 
+def sensitivity_keys(wheel: Wheel, slip_angle=None) -> tuple[tuple, tuple]:
+    """`(inputs, outputs)` of a point's sensitivity table: SENSITIVITY_INPUTS with the
+    grousers (a grousered wheel) and the slip angle (when given) in registry order, and
+    SENSITIVITY_OUTPUTS with LATERAL_OUTPUTS at a slip angle."""
+    given = {"grouser_height": wheel.grousered, "grouser_count": wheel.grousered,
+             "slip_angle_deg": slip_angle is not None}
+    inputs = tuple(k for k, q in _INPUT_QUANTITIES.items() if not q.optional or given[k])
+    return inputs, SENSITIVITY_OUTPUTS + (LATERAL_OUTPUTS if slip_angle is not None else ())
 
-def _outputs(x, soil: Soil, options: Options):
-    p = dict(zip(SENSITIVITY_INPUTS, x))
-    perf = evaluate(Wheel(p["diameter"], p["width"]), soil_from_vector(x[5:], soil, NUMERIC_SOIL_KEYS), p["load"],
-                    p["slip"], jnp.deg2rad(p["yaw_deg"]), options)
+
+def _outputs(x, soil: Soil, options: Options, keys: tuple):
+    inputs, outputs = keys
+    p = dict(zip(inputs, x))
+    points = sum(k in p for k in _POINT_KEYS)
+    wheel = Wheel(p["diameter"], p["width"], p.get("grouser_height"), p.get("grouser_count"))
+    slip_angle = jnp.deg2rad(p["slip_angle_deg"]) if "slip_angle_deg" in p else None
+    perf = evaluate(wheel, soil_from_vector(x[points:], soil, NUMERIC_SOIL_KEYS), p["load"], p["slip"],
+                    jnp.deg2rad(p["yaw_deg"]), options, slip_angle=slip_angle)
     values = perf.outputs()
-    return jnp.stack([values[k] for k in SENSITIVITY_OUTPUTS]), perf.status
+    return jnp.stack([values[k] for k in outputs]), perf.status
 
 
-@jit
-def _jacobian(x, soil, options):
-    # Reverse mode: 7 output cotangents instead of one tangent per input.
-    values, status = _outputs(x, soil, options)
-    return values, status, jax.jacrev(lambda x: _outputs(x, soil, options)[0])(x)
+@functools.partial(jit, static_argnums=3)
+def _jacobian(x, soil, options, keys):
+    # Reverse mode: one output cotangent per output instead of one tangent per input.
+    values, status = _outputs(x, soil, options, keys)
+    return values, status, jax.jacrev(lambda x: _outputs(x, soil, options, keys)[0])(x)
 
 
-def input_vector(wheel: Wheel, soil: Soil, load, slip, yaw) -> np.ndarray:
-    """The SENSITIVITY_INPUTS of a point as one float64 vector (φ and yaw in degrees)."""
-    point = [float(wheel.diameter), float(wheel.width), float(load), float(slip), math.degrees(float(yaw))]
+def input_vector(wheel: Wheel, soil: Soil, load, slip, yaw, slip_angle=None) -> np.ndarray:
+    """The inputs of a point's table (`sensitivity_keys`) as one float64 vector (φ and the
+    angles in degrees)."""
+    inputs, _ = sensitivity_keys(wheel, slip_angle)
+    height, count = wheel.grousers if wheel.grousered else (None, None)
+    given = {"diameter": wheel.diameter, "width": wheel.width, "grouser_height": height, "grouser_count": count,
+             "load": load, "slip": slip, "yaw_deg": math.degrees(float(yaw)),
+             "slip_angle_deg": None if slip_angle is None else math.degrees(float(slip_angle))}
+    point = [float(given[k]) for k in _POINT_KEYS if k in inputs]
     return np.concatenate([point, soil_vector(soil, NUMERIC_SOIL_KEYS)])
 
 
-def sensitivity(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Options()) -> dict:
+def sensitivity(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Options(), *,
+                slip_angle=None) -> dict:
     """Gradients and elasticities of the main outputs with respect to every input.
 
     One reverse-mode pass gives the Jacobian of SENSITIVITY_OUTPUTS (χ, Ψ, η_s, P_D, T,
-    M, h) with respect to SENSITIVITY_INPUTS (D, B, W, i, β, and every soil parameter);
-    the entry angle is differentiated by the implicit-function theorem.
+    M, h; and F_y, M_z at a slip angle) with respect to SENSITIVITY_INPUTS (D, B, W, i, β,
+    and every soil parameter; and h_g, N_g of a grousered wheel, β_s when given); the
+    entry angle is differentiated by the implicit-function theorem.
 
     The elasticity is e = (x/|y|)·∂y/∂x: the log-derivative ∂ln y/∂ln x where y > 0, and
     with the sign of ∂y/∂x kept where y <= 0 (P_D and Ψ can be negative). It is the
-    relative change of y per relative change of x.
+    relative change of y per relative change of x (NaN where y = 0, as F_y and M_z are
+    at β_s = 0).
 
     **Arguments:**
 
     - `wheel`, `soil`, `load` (N), `slip`, `yaw` (rad), `options`: the operating point.
+    - `slip_angle`: β_s, rad (None: the straight wheel, without the lateral outputs).
 
     **Returns:** `{output: {input: {"gradient": ∂y/∂x, "elasticity": e}}}`; gradients with
-    respect to φ and β are per degree (inputs `phi_deg`, `yaw_deg`), all others in SI.
-    Raises `ParameterError` if the load sinks the wheel past its axle.
+    respect to φ and the angles are per degree (inputs `phi_deg`, `yaw_deg`,
+    `slip_angle_deg`), all others in SI. Raises `ParameterError` if the load sinks the
+    wheel past its axle.
     """
 
-    evaluate(wheel, soil, float(load), float(slip), float(yaw), options)  # checks, with a clear error
-    x = input_vector(wheel, soil, load, slip, yaw)
-    values, _, jac = (np.asarray(a) for a in _jacobian(x, soil, options))
+    evaluate(wheel, soil, float(load), float(slip), float(yaw), options,
+             slip_angle=None if slip_angle is None else float(slip_angle))  # checks, with a clear error
+    keys = sensitivity_keys(wheel, slip_angle)
+    x = input_vector(wheel, soil, load, slip, yaw, slip_angle)
+    values, _, jac = (np.asarray(a) for a in _jacobian(x, soil, options, keys))
     out = {}
-    for i, name in enumerate(SENSITIVITY_OUTPUTS):
+    for i, name in enumerate(keys[1]):
         scale = abs(values[i])
         out[name] = {inp: {"gradient": float(jac[i, j]),
                            "elasticity": float(x[j] / scale * jac[i, j]) if scale > 0 else float("nan")}
-                     for j, inp in enumerate(SENSITIVITY_INPUTS)}
+                     for j, inp in enumerate(keys[0])}
     return out
 
 
@@ -102,7 +133,7 @@ def sensitivity_report(table: dict, out, heading: str, extra: str = "") -> None:
              "Elasticity e = (x/|y|)·∂y/∂x: the % change of the output per % change of the input "
              "(the sign is the sign of ∂y/∂x, also where the output is negative). Gradients are per unit "
              "of the input (φ and β per degree).", ""]
-    for output in SENSITIVITY_OUTPUTS:
+    for output in table:
         lines += [f"## {output} ({display_unit(OUTPUT_QUANTITIES[output].unit)})", "", "| rank | input | elasticity | gradient |",
                   "|---|---|---|---|"]
         for rank, (name, e) in enumerate(ranked_inputs(table, output), 1):
@@ -119,8 +150,9 @@ def tornado_figure(table: dict):
     from ._io import pyplot
 
     plt = pyplot()
-    fig, axes = plt.subplots(2, 4, figsize=(16, 8))
-    for ax, output in zip(axes.ravel(), SENSITIVITY_OUTPUTS):
+    rows = -(-len(table) // 4)
+    fig, axes = plt.subplots(rows, 4, figsize=(16, 4 * rows))
+    for ax, output in zip(axes.ravel(), table):
         ranked = ranked_inputs(table, output)[::-1]
         names = [k for k, _ in ranked]
         values = [v for _, v in ranked]
@@ -129,7 +161,8 @@ def tornado_figure(table: dict):
         ax.set_title(f"{output} ({display_unit(OUTPUT_QUANTITIES[output].unit)})")
         ax.set_xlabel("elasticity (x/|y|)·∂y/∂x")
         ax.tick_params(axis="y", labelsize=8)
-    axes.ravel()[-1].axis("off")
+    for ax in axes.ravel()[len(table):]:
+        ax.axis("off")
     fig.suptitle("Sensitivities: % change of each output per % change of each input")
     fig.tight_layout()
     return fig

@@ -41,7 +41,7 @@ def rolling_shear_displacement(theta, theta_f, slip, radius, tip_ratio=None):
 
 def lateral_shear_displacement(theta, theta_f, slip, radius, tan_slip_angle):
     """Lateral shear displacement under the rim of a wheel travelling at slip angle β_s
-    (Ishigami et al. 2007, Eq. 11), m.
+    (Ishigami et al. 2007), m.
 
     j_y(θ) = r(1 − i)(θf − θ) tan β_s: the wheel's centre moves sideways at
     v_y = v_x tan β_s = r(1 − i)ω tan β_s while a rim point travels from θf to θ, which

@@ -40,6 +40,7 @@ from ._evaluate import DEFAULT_YAW_DEG
 from ._io import atomic_path, check_output, exclusive_lock, replace_path, write_text
 from ._params import (
     NUMERIC_KEYS,
+    POINT_QUANTITIES,
     SETTABLE_QUANTITIES,
     SOIL_QUANTITIES,
     Options,
@@ -56,8 +57,8 @@ from ._workers import default_workers, run_tasks, usable_cores
 GRID_KEYS = NUMERIC_KEYS
 # Keys given in degrees, and the model input (rad) each one sets.
 _DEGREES = {k: q.name for k, q in SETTABLE_QUANTITIES.items() if q.degrees}
-INPUT_UNITS = {"diameter": "m", "width": "m", "load": "N", "slip": "1", "yaw": "rad",
-               **{k: SETTABLE_QUANTITIES[k].unit for k in GRID_KEYS}}
+INPUT_UNITS = {k: "rad" if q.degrees else q.unit for k, q in POINT_QUANTITIES.items()} | {
+    k: SETTABLE_QUANTITIES[k].unit for k in GRID_KEYS}
 STORE_CHUNK = 1 << 17         # points per chunk of a Zarr store (1 MiB a variable)
 STATUS_FILL = -1               # status of a point a partial store has not computed yet
 # Byte-shuffled LZ4 (Blosc): on the float64 outputs of a sweep it compresses better than
@@ -217,8 +218,9 @@ def grid_coordinates(soil: Soil, given: dict) -> dict:
         values = np.atleast_1d(np.asarray(given[key], dtype=np.float64))
         if values.ndim != 1 or values.size == 0:
             raise ParameterError(f"{key} must be a number or a non-empty 1-D sequence, got shape {values.shape}")
-        if key == "yaw":
-            check_value("yaw_deg", values, scale=180.0 / math.pi)
+        q = POINT_QUANTITIES.get(key)
+        if q is not None:  # an operating input, in the model's units (rad)
+            check_value(q.key, values, scale=180.0 / math.pi if q.degrees else 1.0)
         else:
             check_value(key, values)
         coords[key] = values

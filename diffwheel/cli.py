@@ -102,6 +102,20 @@ def add_operating_arguments(parser: argparse.ArgumentParser, value=_number) -> N
     parser.add_argument("--load", type=value("load"), required=True, help="vertical load W, N")
     parser.add_argument("--slip", type=value("slip"), required=True, help="slip ratio i, 0 <= i < 1")
     parser.add_argument("--yaw", type=value("yaw"), default=25.0, help="steering yaw angle beta, deg (default 25)")
+    add_travel_arguments(parser, value)
+
+
+def add_travel_arguments(parser: argparse.ArgumentParser, value=_number, height: bool = True) -> None:
+    """The slip angle and grouser flags (default: a smooth wheel driving straight, whose
+    programs leave those terms out); `height=False` leaves out `--grouser-height`."""
+    parser.add_argument("--slip-angle", type=value("slip-angle"), metavar="DEG",
+                        help="slip angle beta_s of the travel to the wheel's heading, deg, [0, 45] (default: none, "
+                             "straight; Ishigami et al. 2007)")
+    if height:
+        parser.add_argument("--grouser-height", type=value("grouser-height"), metavar="M",
+                            help="grouser height h_g, m, [0, 0.1] (default: none, a smooth rim)")
+    parser.add_argument("--grouser-count", type=value("grouser-count"), metavar="N",
+                        help="number of grousers around the rim, [0, 200] (default 0 when a grouser height is given)")
 
 
 def model_inputs(args, settings=None):
@@ -117,11 +131,23 @@ def model_inputs(args, settings=None):
 
 
 def operating_point(args):
-    """Validated (wheel, load, slip, yaw in rad) from the flags."""
+    """Validated (wheel, load, slip, yaw in rad, slip angle in rad or None) from the flags."""
     for name in ("diameter", "width", "load", "slip"):
         check_value(name, getattr(args, name))
     check_value("yaw_deg", args.yaw)
-    return Wheel(args.diameter, args.width), args.load, args.slip, math.radians(args.yaw)
+    slip_angle = None
+    if args.slip_angle is not None:
+        check_value("slip_angle_deg", args.slip_angle)
+        slip_angle = math.radians(args.slip_angle)
+    wheel = Wheel(args.diameter, args.width, args.grouser_height, args.grouser_count)
+    return wheel, args.load, args.slip, math.radians(args.yaw), slip_angle
+
+
+def _travel_text(args) -> str:
+    """The slip angle and grousers given, as the heading of a command's output shows them."""
+    given = [("slip angle", args.slip_angle, " deg"), ("grouser height", args.grouser_height, " m"),
+             ("grousers", args.grouser_count, "")]
+    return "".join(f", {name} = {value:g}{unit}" for name, value, unit in given if value is not None)
 
 
 _UNITS = {k: display_unit(q.unit) for k, q in OUTPUT_QUANTITIES.items()}
@@ -162,14 +188,14 @@ def warn_if_immobile(drawbar_pull: float, what: str = "this wheel", hint: str = 
 
 def cmd_evaluate(args) -> int:
     soil, options, inputs = model_inputs(args)
-    wheel, load, slip, yaw = operating_point(args)
-    values = evaluate(wheel, soil, load, slip, yaw, options).as_floats()
+    wheel, load, slip, yaw, slip_angle = operating_point(args)
+    values = evaluate(wheel, soil, load, slip, yaw, options, slip_angle=slip_angle).as_floats()
     warn_if_immobile(values["drawbar_pull"])
     if args.json:
         print(json.dumps({**values, "inputs": inputs}, indent=2))
     else:
         print(f"D = {args.diameter:g} m, B = {args.width:g} m, W = {args.load:g} N, i = {args.slip:g}, "
-              f"yaw = {args.yaw:g} deg")
+              f"yaw = {args.yaw:g} deg{_travel_text(args)}")
         print(f"inputs: {describe_inputs(inputs)}")
         print(_table(values))
     return 0
@@ -261,7 +287,11 @@ def cmd_sweep(args) -> int:
     ranged = {k: v for k, v in args.settings if ":" in v and k in NUMERIC_KEYS}
     soil, options, inputs = model_inputs(args, [(k, v) for k, v in args.settings if k not in ranged])
     grid = {k: parse_range(k, v) for k, v in ranged.items()}
-    sizes = [np.size(v) for v in (args.diameter, args.width, args.load, args.slip, args.yaw, *grid.values())]
+    travel = {k: v for k, v in (("slip_angle", None if args.slip_angle is None else np.radians(args.slip_angle)),
+                                ("grouser_height", args.grouser_height), ("grouser_count", args.grouser_count))
+              if v is not None}
+    sizes = [np.size(v) for v in (args.diameter, args.width, args.load, args.slip, args.yaw, *travel.values(),
+                                  *grid.values())]
     check_room(math.prod(sizes), out.suffix.lower(), out.absolute().parent)
     bar = _ProgressBar(sys.stderr)
     started = time.perf_counter()
@@ -269,7 +299,7 @@ def cmd_sweep(args) -> int:
         ds = sweep(soil, options, diameter=args.diameter, width=args.width, load=args.load, slip=args.slip,
                    yaw=np.radians(args.yaw), store=out if store else None, chunk=args.chunk,
                    workers=args.workers, on_chunk=bar, overwrite=args.overwrite, restart=args.restart,
-                   sources=input_sources(inputs), **grid)
+                   sources=input_sources(inputs), **travel, **grid)
     finally:
         bar.close()
     if out.suffix.lower() == ".nc":
@@ -296,11 +326,12 @@ def cmd_sensitivity(args) -> int:
     if args.out:
         check_output(args.out, "--out", kind="folder", overwrite=args.overwrite)
     soil, options, inputs = model_inputs(args)
-    wheel, load, slip, yaw = operating_point(args)
-    table = sensitivity(wheel, soil, load, slip, yaw, options)
+    wheel, load, slip, yaw, slip_angle = operating_point(args)
+    table = sensitivity(wheel, soil, load, slip, yaw, options, slip_angle=slip_angle)
     if args.out:
         heading = (f"At D = {args.diameter:g} m, B = {args.width:g} m, W = {args.load:g} N, i = {args.slip:g}, "
-                   f"yaw = {args.yaw:g} deg. Soil and options, by source: {describe_inputs(inputs)}.")
+                   f"yaw = {args.yaw:g} deg{_travel_text(args)}. Soil and options, by source: "
+                   f"{describe_inputs(inputs)}.")
         sensitivity_report(table, args.out, heading)
     if args.json:
         print(json.dumps({**table, "inputs": inputs}, indent=2))
@@ -334,6 +365,12 @@ def add_problem_arguments(parser: argparse.ArgumentParser, objective: bool = Tru
     if objective:
         parser.add_argument("--objective", choices=("chi", "psi", "eta_s"), help="quantity maximised (default chi)")
     parser.add_argument("--yaw", type=_number("yaw"), help="steering yaw angle, deg (default 25)")
+    parser.add_argument("--grouser-height-range", nargs=2, type=_number("grouser-height-range"), metavar=("LO", "HI"),
+                        help="box of the grouser height, m, in [0, 0.1]: a design variable if LO < HI, fixed if "
+                             "LO = HI (default: a smooth wheel)")
+    add_travel_arguments(parser, height=False)
+    parser.add_argument("--min-lateral-force", type=_number("min-lateral-force"),
+                        help="least lateral force F_y, N, at the --slip-angle (a wheel that must hold a cross-slope)")
     parser.add_argument("--starts", type=int, default=16, help="starts run together (default 16)")
 
 
@@ -355,7 +392,9 @@ def design_problem(args):
     flags = {"load": args.load, "diameter_range": args.diameter_range, "width_range": args.width_range,
              "slip_range": args.slip_range, "max_torque": args.max_torque, "min_drawbar_pull": args.min_drawbar_pull,
              "max_sinkage": args.max_sinkage, "ratio_range": args.ratio_range,
-             "objective": getattr(args, "objective", None), "yaw_deg": args.yaw}
+             "objective": getattr(args, "objective", None), "yaw_deg": args.yaw,
+             "grouser_height_range": args.grouser_height_range, "grouser_count": args.grouser_count,
+             "slip_angle_deg": args.slip_angle, "min_lateral_force": args.min_lateral_force}
     spec.update({k: v for k, v in flags.items() if v is not None})
     for name in REQUIRED_FIELDS:
         if spec.get(name) is None:
@@ -391,13 +430,15 @@ def cmd_optimise(args) -> int:
         print(json.dumps({**summary, "inputs": inputs}, indent=2))
     else:
         d = result.design
-        print(f"optimum: D = {d['diameter']:.5g} m, B = {d['width']:.5g} m, slip = {d['slip']:.4g}; "
+        grousers = f", grouser height = {d['grouser_height']:.4g} m" if "grouser_height" in d else ""
+        print(f"optimum: D = {d['diameter']:.5g} m, B = {d['width']:.5g} m, slip = {d['slip']:.4g}{grousers}; "
               f"objective = {result.objective:.6g} ({'converged' if result.converged else 'NOT converged'}, "
               f"{result.iterations} iterations, KKT residual {result.kkt_residual:.2g})")
         print(f"active constraints: {', '.join(result.active_constraints) or 'none'}")
         print(f"inputs: {describe_inputs(inputs)}")
-        print(_table({k: summary[k] for k in ("chi", "psi", "eta_s", "torque", "drawbar_pull", "sinkage",
-                                              "steering_moment")}))
+        shown = ("chi", "psi", "eta_s", "torque", "drawbar_pull", "sinkage", "steering_moment") + (
+            ("lateral_force", "aligning_moment") if problem.slip_angle is not None else ())
+        print(_table({k: summary[k] for k in shown}))
     return 0 if result.converged else 1
 
 

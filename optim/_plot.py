@@ -19,7 +19,8 @@ def plot_design_path(problem: DesignProblem, result: DesignResult, path, resolut
     d = np.linspace(lo[0], hi[0], resolution)
     b = np.linspace(lo[1], hi[1], resolution)
     D, B = np.meshgrid(d, b, indexing="ij")
-    X = np.stack([D.ravel(), B.ravel(), np.full(D.size, result.design["slip"])], axis=1)
+    X = np.stack([D.ravel(), B.ravel()] + [np.full(D.size, result.design[v]) for v in problem.design_variables[2:]],
+                 axis=1)
     f, g = (np.asarray(a) for a in evaluate_designs(problem, jnp.asarray(X)))
     fig, ax = plt.subplots(figsize=(7, 5.2))
     cs = ax.contourf(D, B, f.reshape(D.shape), levels=24, cmap="viridis")

@@ -13,6 +13,8 @@ import diffwheel as dw
 from diffwheel import Options, ParameterError, Performance, Soil, Wheel
 
 DESIGN_VARIABLES = ("diameter", "width", "slip")
+# A fourth design variable where the problem gives a grouser-height range (LO < HI).
+GROUSER_VARIABLE = "grouser_height"
 OBJECTIVES = ("chi", "psi", "eta_s")
 # The model is no longer meaningful once the wheel has sunk near its axle.
 MAX_ENTRY_ANGLE = math.radians(80.0)
@@ -37,7 +39,8 @@ def _limit(name, value, positive=True):
     return jnp.asarray(value, dtype=jnp.float64)
 
 
-CONSTRAINTS = ("entry_angle", "max_torque", "min_drawbar_pull", "max_sinkage", "min_ratio", "max_ratio")
+CONSTRAINTS = ("entry_angle", "max_torque", "min_drawbar_pull", "max_sinkage", "min_ratio", "max_ratio",
+               "min_lateral_force")
 # Stand-ins for absent limits: every problem has the same pytree structure, so one
 # compiled solver serves them all; an absent constraint sits at g <= -1, never active.
 _NO_LIMIT = 1e30
@@ -62,6 +65,13 @@ class DesignProblem(eqx.Module):
       to be maximised (differentiable).
     - `soil`, `options`: the model inputs (default: the paper's soil, docs/model.md's readings).
     - `yaw`: steering yaw angle β, rad (default 25°).
+    - `grouser_height_range`: (lo, hi) box of the grouser height, m, within [0, 0.1]: a
+      fourth design variable `grouser_height` when lo < hi, a fixed height when lo = hi
+      (None: a smooth wheel).
+    - `grouser_count`: grousers around the rim, fixed (None: 0 on a grousered wheel).
+    - `slip_angle`: slip angle β_s of the travel, rad (None: straight).
+    - `min_lateral_force`: F_y >= min_lateral_force, N (None: no limit; needs a slip
+      angle): a wheel that must hold a cross-slope.
 
     - `reach`: None (default), or the name of a stated constraint (one of CONSTRAINTS)
       whose scaled value g is minimised instead of the objective, that constraint lifted
@@ -86,17 +96,23 @@ class DesignProblem(eqx.Module):
     soil: Soil
     options: Options
     yaw: jax.Array
+    min_lateral_force: jax.Array
+    grouser_height_range: jax.Array | None
+    grouser_height: jax.Array | None
+    grouser_count: jax.Array | None
+    slip_angle: jax.Array | None
     objective: str | Callable = eqx.field(static=True)
 
     def __init__(self, load, diameter_range, width_range, slip_range, *, max_torque=None, min_drawbar_pull=None,
                  max_sinkage=None, ratio_range=None, objective="chi", soil: Soil | None = None,
-                 options: Options | None = None, yaw=math.radians(dw.DEFAULT_YAW_DEG), reach: str | None = None):
+                 options: Options | None = None, yaw=math.radians(dw.DEFAULT_YAW_DEG), reach: str | None = None,
+                 grouser_height_range=None, grouser_count=None, slip_angle=None, min_lateral_force=None):
         self.load = _limit("load", load)
         self.diameter_range = _pair("diameter_range", diameter_range, 0.0)
         self.width_range = _pair("width_range", width_range, 0.0)
         self.slip_range = _pair("slip_range", slip_range, 0.0, 0.999)
         given = (True, max_torque is not None, min_drawbar_pull is not None, max_sinkage is not None,
-                 ratio_range is not None, ratio_range is not None)
+                 ratio_range is not None, ratio_range is not None, min_lateral_force is not None)
         self.given = jnp.array(given)
         self.max_torque = _limit("max_torque", _NO_LIMIT if max_torque is None else max_torque)
         self.min_drawbar_pull = _limit("min_drawbar_pull", -_NO_LIMIT if min_drawbar_pull is None else min_drawbar_pull,
@@ -110,6 +126,31 @@ class DesignProblem(eqx.Module):
         self.options = Options() if options is None else options
         dw.check_value("yaw_deg", math.degrees(float(yaw)))
         self.yaw = jnp.asarray(float(yaw), dtype=jnp.float64)
+        self.min_lateral_force = _limit("min_lateral_force", -_NO_LIMIT if min_lateral_force is None
+                                        else min_lateral_force, positive=False)
+        self.grouser_height_range = self.grouser_height = None
+        if grouser_height_range is not None:
+            try:
+                lo, hi = (float(v) for v in grouser_height_range)
+            except (TypeError, ValueError):
+                raise ParameterError(f"grouser_height_range must be a pair LO HI, got {grouser_height_range!r}") from None
+            for v in (lo, hi):
+                dw.check_value("grouser_height", v)
+            if lo > hi:
+                raise ParameterError(f"grouser_height_range must satisfy LO <= HI, got {lo:g} {hi:g}")
+            if lo < hi:
+                self.grouser_height_range = jnp.array([lo, hi], dtype=jnp.float64)
+            else:
+                self.grouser_height = jnp.asarray(lo, dtype=jnp.float64)
+        if grouser_count is not None:
+            dw.check_value("grouser_count", grouser_count)
+        self.grouser_count = None if grouser_count is None else jnp.asarray(float(grouser_count), dtype=jnp.float64)
+        if slip_angle is not None:
+            dw.check_value("slip_angle_deg", math.degrees(float(slip_angle)))
+        self.slip_angle = None if slip_angle is None else jnp.asarray(float(slip_angle), dtype=jnp.float64)
+        if min_lateral_force is not None and slip_angle is None:
+            raise ParameterError("min_lateral_force needs a slip angle (slip_angle, --slip-angle): a wheel driving "
+                                 "straight has no lateral force")
         if reach is not None and (reach not in CONSTRAINTS or not given[CONSTRAINTS.index(reach)]):
             stated = [name for name, on in zip(CONSTRAINTS, given) if on]
             raise ParameterError(f"reach must be a stated constraint ({', '.join(stated)}), got {reach!r}")
@@ -130,7 +171,13 @@ class DesignProblem(eqx.Module):
                     max_sinkage=float(self.max_sinkage) if stated["max_sinkage"] else None,
                     ratio_range=pair(self.ratio_range) if stated["min_ratio"] else None,
                     objective=self.objective, soil=self.soil, options=self.options, yaw=float(self.yaw),
-                    reach=reach[0] if reach else None)
+                    reach=reach[0] if reach else None,
+                    grouser_height_range=(pair(self.grouser_height_range) if self.grouser_height_range is not None
+                                          else None if self.grouser_height is None
+                                          else (float(self.grouser_height),) * 2),
+                    grouser_count=None if self.grouser_count is None else float(self.grouser_count),
+                    slip_angle=None if self.slip_angle is None else float(self.slip_angle),
+                    min_lateral_force=float(self.min_lateral_force) if stated["min_lateral_force"] else None)
 
     def replace(self, **changes) -> "DesignProblem":
         """A copy with some arguments changed (e.g. `options`, `soil`, `objective`,
@@ -149,20 +196,35 @@ class DesignProblem(eqx.Module):
         return DesignProblem(**{**arguments, **changes})
 
     @property
+    def design_variables(self) -> tuple[str, ...]:
+        """The names of x: DESIGN_VARIABLES, and `grouser_height` where it has a range."""
+        return DESIGN_VARIABLES + ((GROUSER_VARIABLE,) if self.grouser_height_range is not None else ())
+
+    def _boxes(self):
+        boxes = [self.diameter_range, self.width_range, self.slip_range]
+        return boxes + ([self.grouser_height_range] if self.grouser_height_range is not None else [])
+
+    @property
     def lower(self):
-        return jnp.stack([self.diameter_range[0], self.width_range[0], self.slip_range[0]])
+        return jnp.stack([box[0] for box in self._boxes()])
 
     @property
     def upper(self):
-        return jnp.stack([self.diameter_range[1], self.width_range[1], self.slip_range[1]])
+        return jnp.stack([box[1] for box in self._boxes()])
 
     def constraint_names(self) -> tuple[str, ...]:
         """Names of the constraints the problem states (a subset of CONSTRAINTS)."""
         return tuple(name for name, on in zip(CONSTRAINTS, self.given.tolist()) if on)
 
+    def wheel(self, x) -> Wheel:
+        """The wheel of design x (`design_variables`)."""
+        height = x[3] if self.grouser_height_range is not None else self.grouser_height
+        return Wheel(x[0], x[1], height, self.grouser_count)
+
     def performance(self, x) -> Performance:
-        """The model at design x = (D, B, slip), without run-time checks."""
-        return dw.evaluate(Wheel(x[0], x[1]), self.soil, self.load, x[2], self.yaw, self.options, throw=False)
+        """The model at design x = (D, B, slip[, grouser_height]), without run-time checks."""
+        return dw.evaluate(self.wheel(x), self.soil, self.load, x[2], self.yaw, self.options,
+                           slip_angle=self.slip_angle, throw=False)
 
     def objective_value(self, perf: Performance):
         """The objective (`objective`) at a design."""
@@ -188,18 +250,20 @@ class DesignProblem(eqx.Module):
             perf.rolling.sinkage / self.max_sinkage - 1.0,
             1.0 - ratio / self.ratio_range[0],
             ratio / self.ratio_range[1] - 1.0,
+            (self.min_lateral_force - perf.rolling.lateral_force) / self.load,
         ])
 
 
 REQUIRED_FIELDS = ("load", "diameter_range", "width_range", "slip_range")
 PROBLEM_FIELDS = ("load", "diameter_range", "width_range", "slip_range", "max_torque", "min_drawbar_pull",
-                  "max_sinkage", "ratio_range", "objective", "yaw_deg")
+                  "max_sinkage", "ratio_range", "objective", "yaw_deg", "grouser_height_range", "grouser_count",
+                  "slip_angle_deg", "min_lateral_force")
 
 
 def problem_from_spec(spec: dict, soil: Soil, options: Options, source: str = "problem") -> DesignProblem:
     """A `DesignProblem` from a flat mapping of PROBLEM_FIELDS (CLI flags or a TOML file).
 
-    Ranges are [lo, hi] pairs, yaw_deg is in degrees; a bad field is named in the error,
+    Ranges are [lo, hi] pairs, yaw_deg and slip_angle_deg are in degrees; a bad field is named in the error,
     prefixed by `source`.
     """
     unknown = set(spec) - set(PROBLEM_FIELDS)
@@ -208,10 +272,12 @@ def problem_from_spec(spec: dict, soil: Soil, options: Options, source: str = "p
     for name in REQUIRED_FIELDS:
         if spec.get(name) is None:
             raise ParameterError(f"{source}: {name} is required")
-    kwargs = {k: v for k, v in spec.items() if k != "yaw_deg" and v is not None}
+    kwargs = {k: v for k, v in spec.items() if k not in ("yaw_deg", "slip_angle_deg") and v is not None}
     # `is None`, not `or`: a yaw of 0 is a value (out of range), not an absent one.
     yaw_deg = dw.DEFAULT_YAW_DEG if spec.get("yaw_deg") is None else spec["yaw_deg"]
     try:
+        if spec.get("slip_angle_deg") is not None:
+            kwargs["slip_angle"] = math.radians(float(spec["slip_angle_deg"]))
         return DesignProblem(soil=soil, options=options, yaw=math.radians(float(yaw_deg)), **kwargs)
     except ParameterError as err:
         raise ParameterError(f"{source}: {err}") from None

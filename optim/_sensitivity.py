@@ -23,7 +23,7 @@ import numpy as np
 
 from diffwheel import NUMERIC_SOIL_KEYS, jit, soil_from_vector, soil_vector
 
-from ._problem import CONSTRAINTS, DESIGN_VARIABLES, DesignProblem
+from ._problem import CONSTRAINTS, DesignProblem
 from ._solver import DesignResult, evaluate_design, objective_scale
 
 # Every numeric soil key (φ in degrees), then the torque limit.
@@ -77,17 +77,18 @@ def design_sensitivity(problem: DesignProblem, result: DesignResult) -> dict:
     per unit of each parameter (φ per degree, the torque limit per N·m; zero for the
     torque limit when the problem has none). Valid while the active set does not change.
     """
-    x_star = jnp.array([result.design[k] for k in DESIGN_VARIABLES])
+    variables = problem.design_variables
+    x_star = jnp.array([result.design[k] for k in variables])
     on_bound = {v.rsplit("_", 1)[0] for v in result.active_constraints if v.endswith(("_min", "_max"))
-                and v.rsplit("_", 1)[0] in DESIGN_VARIABLES}
-    free = tuple(j for j, v in enumerate(DESIGN_VARIABLES) if v not in on_bound)
+                and v.rsplit("_", 1)[0] in variables}
+    free = tuple(j for j, v in enumerate(variables) if v not in on_bound)
     active = tuple(k for k, name in enumerate(CONSTRAINTS) if name in result.active_constraints)
     lam = jnp.array([result.multipliers[CONSTRAINTS[k]] for k in active])
     p = jnp.asarray(parameter_vector(problem))
     d_free, d_objective = (np.asarray(a) for a in
                            _kkt_derivatives(problem, x_star, lam, objective_scale(problem), p, free, active))
     out = {}
-    for j, var in enumerate(DESIGN_VARIABLES):
+    for j, var in enumerate(variables):
         row = d_free[free.index(j)] if j in free else np.zeros(len(DESIGN_PARAMETERS))
         out[var] = {name: float(v) for name, v in zip(DESIGN_PARAMETERS, row)}
     out["objective"] = {name: float(v) for name, v in zip(DESIGN_PARAMETERS, d_objective)}

@@ -131,8 +131,8 @@ class DesignResult:
 
     **Fields:**
 
-    - `design`: {"diameter": m, "width": m, "slip": –} of the best feasible start (of the
-      least-violating start when none is feasible).
+    - `design`: {"diameter": m, "width": m, "slip": –[, "grouser_height": m]} of the best
+      feasible start (of the least-violating start when none is feasible).
     - `objective`: its objective value.
     - `outputs`: every model output there (the keys of `diffwheel evaluate --json`).
     - `constraints`: scaled constraint values g (<= 0 is feasible; 1e-6 = 1e-6 relative).
@@ -143,7 +143,7 @@ class DesignResult:
     - `iterations`: L-BFGS iterations of the returned start.
     - `kkt_residual`: projected KKT residual (see the module docstring).
     - `converged`: feasibility and KKT residual within tolerance.
-    - `path`: (outer iterations + 1, 3) designs of the returned start, for plots.
+    - `path`: (outer iterations + 1, variables) designs of the returned start, for plots.
     - `starts`, `feasible_starts`: how many starts ran and ended feasible.
     - `status`: "converged"; "not converged" (the best feasible start misses the KKT
       tolerance); or "infeasible" (no start ends feasible).
@@ -176,6 +176,7 @@ class DesignResult:
         o = self.outputs
         return {**self.design, "chi": o["chi"], "psi": o["psi"], "eta_s": o["eta_s"], "torque": o["torque"],
                 "drawbar_pull": o["drawbar_pull"], "sinkage": o["sinkage"], "steering_moment": o["steering_moment"],
+                "lateral_force": o["lateral_force"], "aligning_moment": o["aligning_moment"],
                 "objective": self.objective, "active_constraints": self.active_constraints,
                 "multipliers": self.multipliers, "constraints": self.constraints, "converged": self.converged,
                 "iterations": self.iterations, "kkt_residual": self.kkt_residual, "starts": self.starts,
@@ -190,10 +191,10 @@ def objective_scale(problem: DesignProblem):
     return jnp.where(problem.reach.any(), 1.0, jnp.maximum(jnp.abs(f0[0]), 1e-12))
 
 
-def initial_points(starts: int, seed: int = 0) -> np.ndarray:
+def initial_points(starts: int, seed: int = 0, variables: int = len(DESIGN_VARIABLES)) -> np.ndarray:
     """z of the starts: the box centre, then uniform random points over the box."""
     rng = np.random.default_rng(seed)
-    z = np.arcsin(rng.uniform(-1.0, 1.0, size=(starts, 3)))
+    z = np.arcsin(rng.uniform(-1.0, 1.0, size=(starts, variables)))
     z[0] = 0.0
     return z
 
@@ -216,7 +217,7 @@ def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer:
 
     **Returns:** a `DesignResult`.
     """
-    z = jnp.asarray(initial_points(starts, seed))
+    z = jnp.asarray(initial_points(starts, seed, len(problem.design_variables)))
     scale = objective_scale(problem)
     m = len(CONSTRAINTS)
     lam = jnp.zeros((starts, m))
@@ -267,18 +268,20 @@ def describe_constraint(problem: DesignProblem, name: str) -> str:
 
 # The `DesignProblem` argument that states each constraint (the entry angle is always on).
 _ARGUMENTS = {"max_torque": "max_torque", "min_drawbar_pull": "min_drawbar_pull", "max_sinkage": "max_sinkage",
-              "min_ratio": "ratio_range", "max_ratio": "ratio_range"}
+              "min_ratio": "ratio_range", "max_ratio": "ratio_range", "min_lateral_force": "min_lateral_force"}
 # Of each constraint: its limit in `problem` and unit, and its quantity at a result.
 _LIMITS = {"max_torque": (lambda p: float(p.max_torque), " N·m"),
            "min_drawbar_pull": (lambda p: float(p.min_drawbar_pull), " N"),
            "max_sinkage": (lambda p: float(p.max_sinkage), " m"),
-           "min_ratio": (lambda p: float(p.ratio_range[0]), ""), "max_ratio": (lambda p: float(p.ratio_range[1]), "")}
+           "min_ratio": (lambda p: float(p.ratio_range[0]), ""), "max_ratio": (lambda p: float(p.ratio_range[1]), ""),
+           "min_lateral_force": (lambda p: float(p.min_lateral_force), " N")}
 _QUANTITIES = {"entry_angle": (lambda r: math.degrees(r.outputs["theta_f"]), " deg"),
                "max_torque": (lambda r: r.outputs["torque"], " N·m"),
                "min_drawbar_pull": (lambda r: r.outputs["drawbar_pull"], " N"),
                "max_sinkage": (lambda r: r.outputs["sinkage"], " m"),
                "min_ratio": (lambda r: r.design["width"] / r.design["diameter"], ""),
-               "max_ratio": (lambda r: r.design["width"] / r.design["diameter"], "")}
+               "max_ratio": (lambda r: r.design["width"] / r.design["diameter"], ""),
+               "min_lateral_force": (lambda r: r.outputs["lateral_force"], " N")}
 
 
 def infeasibility_message(problem: DesignProblem, result: DesignResult, **solver) -> str:
@@ -329,7 +332,7 @@ def _result(problem, k, x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done,
         if gk > -1e-6 or lk > 0:
             active.append(name)
             multipliers[name] = float(lk)
-    for j, var in enumerate(DESIGN_VARIABLES):
+    for j, var in enumerate(problem.design_variables):
         for flag, side in ((at_lower, "min"), (at_upper, "max")):
             if flag[k, j]:
                 active.append(f"{var}_{side}")
@@ -342,7 +345,7 @@ def _result(problem, k, x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done,
                "not converged": f"not converged: KKT residual {float(kkt[k]):.2g} > {KKT_TOLERANCE:g} "
                                 f"after {int(iterations[k])} iterations (the best feasible start)"}[status]
     return DesignResult(
-        design={v: float(x[k, j]) for j, v in enumerate(DESIGN_VARIABLES)},
+        design={v: float(x[k, j]) for j, v in enumerate(problem.design_variables)},
         objective=float(f[k]),
         outputs=perf.as_floats(),
         constraints={name: float(gk) for name, gk, _ in stated},

@@ -37,6 +37,14 @@ equations alone (see ``pressure_coefficient`` and ``sinkage_exponent``):
   Ding et al. (2011), used wherever the exponent enters at that slip (the radial
   stress of the rolling wheel, hence the steering wheel's σ_s, and k_eq).  A soil
   without ``n1`` has n1 = 0 and gives exactly the results of the Liu model.
+
+Grousers and slip angle
+-----------------------
+Written from the "Grousers" and "Slip angle" sections of ``docs/model.md`` alone
+(``travel`` and its helpers): the tip shear on r_s = r + h_g with the grousers'
+smeared passive-pressure thrust (after Ding et al. 2011), and the lateral shear and
+leading side wall of a wheel at slip angle β_s (Ishigami et al. 2007).  The side-wall
+integral is taken in x directly, with H(x) in product form.
 """
 
 import math
@@ -46,7 +54,8 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 __all__ = ["SOIL_TABLE1", "PRESSURE_LAWS", "sinkage_exponent", "pressure_coefficient",
-           "load_capacity", "entry_angle", "rolling", "steering", "indices"]
+           "load_capacity", "entry_angle", "rolling", "steering", "indices",
+           "travel_load_capacity", "travel"]
 
 SOIL_TABLE1 = dict(n=1.125, kc=779.13, kphi=1.38e6, c=179.71, phi=np.deg2rad(32.05),
                    K=0.01, c1=0.43, c2=0.32, gamma=15696.0, K_lateral=0.01)
@@ -426,3 +435,138 @@ def indices(D, B, W, slip, yaw, soil, pressure="bekker", bulldozing=True, theta_
     psi = pull * abs(pull) * (1.0 - slip) ** psi_slip_power / (2.0 * roll["torque"] / (D * W))
     eta_s = D * W / steer["total"]
     return dict(psi=psi, eta_s=eta_s, chi=A1 * psi + A2 * eta_s)
+
+
+# ---------------------------------------------------------------------------
+# Grousers and slip angle (docs/model.md, "Grousers", "Slip angle")
+# ---------------------------------------------------------------------------
+#
+# Tangential force per radian on the rim at θ: f_t = r_s B τ + g, with
+#   τ = (c + σ tan φ)(1 − exp(−j/K)),  j = r_s (θf − θ) − r (1 − i)(sin θf − sin θ),
+#   g = (N_g / 2π) B h_g [α + β (2 d + h_g)] (1 − exp(−j/K)),  d = r (cos θ − cos θf) >= 0,
+#   α = 0.67 c Kpc, β = 0.5 γ Kpγ;
+# W = ∫ (r B σ cos θ + f_t sin θ) dθ,  P_D = ∫ (f_t cos θ − r B σ sin θ) dθ − R_B,
+# T = ∫ (r_s² B τ + (r + h_g/2) g) dθ.
+
+def _travel_tau_parts(theta, g, grousers):
+    """(τ, g(θ)) of a grousered rim at θ: the tip shear stress (Pa) and the grousers'
+    tangential thrust per radian (N/rad)."""
+    h_g, n_g = grousers
+    r, theta_f = g["r"], g["theta_f"]
+    u = theta_f - theta
+    r_s = r + h_g
+    j = r_s * u - r * g["one_minus_i"] * 2.0 * math.cos(theta_f - 0.5 * u) * math.sin(0.5 * u)
+    mobilised = -math.expm1(-j / g["K"])
+    tau = (g["c"] + _sigma(theta, g) * g["tan_phi"]) * mobilised
+    if h_g == 0.0 or n_g == 0.0:
+        return tau, 0.0
+    d = max(2.0 * r * math.sin(theta_f - 0.5 * u) * math.sin(0.5 * u), 0.0)
+    Kpc, Kpgamma = _passive_factors(g["phi"])
+    alpha, beta = 0.67 * g["c"] * Kpc, 0.5 * g["gamma"] * Kpgamma
+    thrust = n_g / (2.0 * math.pi) * g["B"] * h_g * (alpha + beta * (2.0 * d + h_g)) * mobilised
+    return tau, thrust
+
+
+def _travel_geometry(D, B, slip, soil, pressure, theta_f, theta_r):
+    g = _geometry(D, B, slip, soil, pressure, theta_f, theta_r)
+    g.update(phi=soil["phi"], gamma=soil["gamma"], K_lateral=soil["K_lateral"])
+    return g
+
+
+def _travel_vertical(theta, g, grousers):
+    tau, thrust = _travel_tau_parts(theta, g, grousers)
+    f_t = (g["r"] + grousers[0]) * g["B"] * tau + thrust
+    return g["r"] * g["B"] * _sigma(theta, g) * math.cos(theta) + f_t * math.sin(theta)
+
+
+def _travel_horizontal(theta, g, grousers):
+    tau, thrust = _travel_tau_parts(theta, g, grousers)
+    f_t = (g["r"] + grousers[0]) * g["B"] * tau + thrust
+    return f_t * math.cos(theta) - g["r"] * g["B"] * _sigma(theta, g) * math.sin(theta)
+
+
+def _travel_torque(theta, g, grousers):
+    tau, thrust = _travel_tau_parts(theta, g, grousers)
+    h_g = grousers[0]
+    return (g["r"] + h_g) ** 2 * g["B"] * tau + (g["r"] + 0.5 * h_g) * thrust
+
+
+def _travel_integral(f, g, grousers):
+    return (_quad(f, g["theta_r"], g["theta_m"], (g, grousers))
+            + _quad(f, g["theta_m"], g["theta_f"], (g, grousers)))
+
+
+def travel_load_capacity(D, B, slip, soil, theta_f, grouser_height=0.0, grouser_count=0.0,
+                         pressure="bekker", theta_r=0.0):
+    """W(θf) of a (grousered) rim, N: ∫ (r B σ cos θ + f_t sin θ) dθ over [θr, θf]."""
+    g = _travel_geometry(D, B, slip, soil, pressure, float(theta_f), float(theta_r))
+    return _travel_integral(_travel_vertical, g, (float(grouser_height), float(grouser_count)))
+
+
+def _tau_lateral(theta, g, tan_beta):
+    """τ_y = (c + σ tan φ)(1 − exp(−j_y/K_lat)), j_y = r (1 − i)(θf − θ) tan β_s."""
+    j_y = g["r"] * g["one_minus_i"] * (g["theta_f"] - theta) * tan_beta
+    return (g["c"] + _sigma(theta, g) * g["tan_phi"]) * -math.expm1(-j_y / g["K_lateral"])
+
+
+def _tau_lateral_x(theta, g, tan_beta):
+    return _tau_lateral(theta, g, tan_beta) * math.sin(theta)
+
+
+def _wall_pressure(x, g, tan_beta, soil):
+    """p(H(x)) (1 − exp(−j_w/K_lat)) on the leading side wall at x, with
+    H = √(r² − x²) − r cos θf = (x_f² − x²)/(√(r² − x²) + r cos θf) and j_w = (x_f − x) tan β_s."""
+    r, theta_f = g["r"], g["theta_f"]
+    x_f = r * math.sin(theta_f)
+    H = (x_f - x) * (x_f + x) / (math.sqrt((r - x) * (r + x)) + r * math.cos(theta_f))
+    return _passive_pressure(H, soil) * -math.expm1(-(x_f - x) * tan_beta / g["K_lateral"])
+
+
+def _wall_moment(x, g, tan_beta, soil):
+    return x * _wall_pressure(x, g, tan_beta, soil)
+
+
+def travel(D, B, W, slip, soil, slip_angle=0.0, grouser_height=0.0, grouser_count=0.0,
+           pressure="bekker", bulldozing=True, theta_r=0.0):
+    """A (grousered) wheel rolling at slip i and slip angle β_s = slip_angle (rad).
+
+    θf solves travel_load_capacity(θf) = W (brentq, as entry_angle).  Returns a dict:
+      theta_f (rad), sinkage (m), drawbar_pull P_D (N, net of R_B iff bulldozing),
+      bulldozing_resistance R_B (N), torque T (N m),
+      lateral_force F_y = r_s B ∫ τ_y dθ + ∫_{r sin θr}^{r sin θf} p(H)(1 − e^(−j_w/K_lat)) dx (N),
+      aligning_moment M_z = −(r_s² B ∫ τ_y sin θ dθ + ∫ x p(H)(1 − e^(−j_w/K_lat)) dx) (N m).
+    """
+    _check_theta_r(theta_r)
+    theta_r = float(theta_r)
+    grousers = (float(grouser_height), float(grouser_count))
+
+    def residual(theta_f):
+        return travel_load_capacity(D, B, slip, soil, theta_f, *grousers, pressure, theta_r) - W
+
+    hi = 0.5 * math.pi
+    if residual(hi) < 0.0:
+        raise ValueError(f"load W={W} N exceeds the capacity at theta_f = pi/2")
+    theta_f = brentq(residual, max(theta_r, 0.0) + _THETA_TINY, hi, xtol=1e-15,
+                     rtol=4.0 * np.finfo(float).eps, maxiter=200)
+    g = _travel_geometry(D, B, slip, soil, pressure, theta_f, theta_r)
+    r, h_g = g["r"], grousers[0]
+    h = r * (1.0 - math.cos(theta_f))
+    R_B = B * _passive_pressure(h, soil)
+    P_D = _travel_integral(_travel_horizontal, g, grousers) - (R_B if bulldozing else 0.0)
+    T = _travel_integral(_travel_torque, g, grousers)
+    tan_beta = math.tan(slip_angle)
+    F_y = M_z = 0.0
+    if slip_angle != 0.0:
+        r_s = r + h_g
+        shear = r_s * B * (_quad(_tau_lateral, theta_r, g["theta_m"], (g, tan_beta))
+                           + _quad(_tau_lateral, g["theta_m"], theta_f, (g, tan_beta)))
+        shear_x = r_s * r_s * B * (_quad(_tau_lateral_x, theta_r, g["theta_m"], (g, tan_beta))
+                                   + _quad(_tau_lateral_x, g["theta_m"], theta_f, (g, tan_beta)))
+        x_r, x_f = r * math.sin(theta_r), r * math.sin(theta_f)
+        # Split at x = 0, where x·p changes sign (θr < 0).
+        edges = [x_r] + ([0.0] if x_r < 0.0 else []) + [x_f]
+        wall = sum(_quad(_wall_pressure, a, b, (g, tan_beta, soil)) for a, b in zip(edges[:-1], edges[1:]))
+        wall_x = sum(_quad(_wall_moment, a, b, (g, tan_beta, soil)) for a, b in zip(edges[:-1], edges[1:]))
+        F_y, M_z = shear + wall, -(shear_x + wall_x)
+    return dict(theta_f=theta_f, sinkage=h, drawbar_pull=P_D, bulldozing_resistance=R_B, torque=T,
+                lateral_force=F_y, aligning_moment=M_z)
