@@ -237,7 +237,7 @@ def lateral_integrals(theta_f, wheel: Wheel, soil: Soil, slip, slip_angle, optio
     dx = (theta_f - theta_r) * w * r * cos_alpha
     wall_force = jnp.sum(dx * pressure)
     wall_moment = jnp.sum(dx * pressure * r * sin_alpha)
-    return shear_force + wall_force, -(shear_moment + wall_moment)
+    return shear_force + wall_force, 0.0 - (shear_moment + wall_moment)  # 0.0 - : +0 at β_s = 0, not -0
 
 
 def load_capacity(theta_f, wheel: Wheel, soil: Soil, slip, options: Options = Options()):
