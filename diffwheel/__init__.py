@@ -19,14 +19,14 @@ from ._version import __version__
 _EXPORTS = {name: module for module, names in {
     "._batch": "evaluate_many",
     "._compile": "jit",
-    "._contact": ("Contact Status bekker_entry_angle contact load_capacity load_residual max_stress_angle "
-                   "rim_stresses"),
+    "._contact": ("Contact Status bekker_entry_angle contact grouser_terms lateral_integrals load_capacity "
+                   "load_residual max_stress_angle rim_stresses"),
     "._evaluate": "DEFAULT_YAW_DEG OUTPUT_QUANTITIES Performance evaluate",
     "._implicit": "implicit_root",
     "._indices": "comprehensive_index normalised_index signed_square steering_index traction_index",
     "._io": "pyplot save_figure write_text",
     "._laws": "PRESSURE_LAWS SHEAR_LAWS Bekker JanosiHanamoto PaperEq3 PressureLaw Reece ShearLaw power_stress",
-    "._params": ("BOUNDS NUMERIC_KEYS NUMERIC_SOIL_KEYS OPERATING_QUANTITIES OPTION_KEYS OPTION_QUANTITIES PRESETS SETTABLE_KEYS "
+    "._params": ("BOUNDS NUMERIC_KEYS NUMERIC_SOIL_KEYS OPERATING_QUANTITIES OPTION_KEYS POINT_QUANTITIES OPTION_QUANTITIES PRESETS SETTABLE_KEYS "
                    "SOIL_KEYS SOIL_QUANTITIES WHEEL_QUANTITIES Options ParameterError Soil Wheel build_inputs "
                    "check_value load_toml resolve_inputs soil_from_vector soil_preset soil_vector"),
     "._quadrature": "clustered_rule gauss_legendre",
@@ -35,8 +35,8 @@ _EXPORTS = {name: module for module, names in {
     "._sensitivity": "SENSITIVITY_INPUTS SENSITIVITY_OUTPUTS sensitivity",
     "._steering": ("SteeringMoment lateral_bulldozing_moment lateral_friction_moment longitudinal_bulldozing_moment "
                    "rim_shear_moment steering_moment_parts"),
-    "._stress": ("bearing_factors equivalent_angle passive_pressure passive_pressure_coefficients "
-                   "rolling_shear_displacement"),
+    "._stress": ("bearing_factors equivalent_angle lateral_shear_displacement passive_pressure "
+                   "passive_pressure_coefficients rolling_shear_displacement"),
     "._sweep": "GRID_KEYS sweep write_csv write_netcdf",
 }.items() for name in names.split()}
 
@@ -55,14 +55,14 @@ def __dir__():
 
 __all__ = [
     "BOUNDS", "DEFAULT_YAW_DEG", "GRID_KEYS", "NUMERIC_KEYS", "NUMERIC_SOIL_KEYS", "OPERATING_QUANTITIES", "OPTION_KEYS",
-    "OPTION_QUANTITIES", "OUTPUT_QUANTITIES", "PRESETS", "PRESSURE_LAWS", "SENSITIVITY_INPUTS",
+    "OPTION_QUANTITIES", "POINT_QUANTITIES", "OUTPUT_QUANTITIES", "PRESETS", "PRESSURE_LAWS", "SENSITIVITY_INPUTS",
     "SENSITIVITY_OUTPUTS", "SETTABLE_KEYS", "SHEAR_LAWS", "SOIL_KEYS", "SOIL_QUANTITIES", "WHEEL_QUANTITIES",
     "Bekker", "Bound", "Contact", "JanosiHanamoto", "Options", "PaperEq3", "ParameterError", "Performance",
     "PressureLaw", "Quantity", "Reece", "RollingPerformance", "ShearLaw", "Soil", "Status", "SteeringMoment",
     "Wheel", "__version__", "bearing_factors", "bekker_entry_angle", "build_inputs", "bulldozing_resistance",
     "check_value", "clustered_rule", "comprehensive_index", "contact", "equivalent_angle", "evaluate",
-    "evaluate_many", "gauss_legendre", "implicit_root", "jit", "lateral_bulldozing_moment",
-    "lateral_friction_moment", "load_capacity", "load_residual", "load_toml", "longitudinal_bulldozing_moment",
+    "evaluate_many", "gauss_legendre", "grouser_terms", "implicit_root", "jit", "lateral_bulldozing_moment",
+    "lateral_friction_moment", "lateral_integrals", "lateral_shear_displacement", "load_capacity", "load_residual", "load_toml", "longitudinal_bulldozing_moment",
     "max_stress_angle", "normalised_index", "passive_pressure", "passive_pressure_coefficients", "power_stress",
     "pyplot", "resolve_inputs", "rim_shear_moment", "rim_stresses", "rolling_performance",
     "rolling_shear_displacement", "save_figure", "sensitivity", "signed_square", "soil_from_vector",

@@ -88,7 +88,9 @@ def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diamete
     - `diameter`, `width` (m), `load` (N), `slip`, `yaw` (rad; default 25°): a number or
       a 1-D sequence each.
     - `parameters`: any of `GRID_KEYS` (the `--set` keys: `phi_deg`, `theta_r_deg` in
-      degrees), a number or a 1-D sequence each.
+      degrees), and the optional inputs `grouser_height` (m), `grouser_count`,
+      `slip_angle` (rad), a number or a 1-D sequence each (left out: a smooth wheel
+      driving straight).
     - `store`: optional path of a Zarr store (`.zarr`) written chunk by chunk. It appears
       only when complete (until then it is `.NAME.partial` beside it, and `.NAME.lock`
       keeps a second writer out); calling again with the same inputs after an
