@@ -64,7 +64,7 @@ def point_outputs(values: dict, soil: Soil, options: Options) -> dict:
                        [jnp.asarray(values[k], jnp.float64) for k in SOIL_INPUTS if k in values])
     options = eqx.tree_at(lambda o: [getattr(o, k) for k in OPTION_INPUTS if k in values], options,
                           [jnp.asarray(values[k], jnp.float64) for k in OPTION_INPUTS if k in values])
-    wheel = Wheel(**{q.name: values.get(q.name) for q in WHEEL_QUANTITIES.values()})
+    wheel = Wheel(**{q.name: values.get(q.name) if q.optional else values[q.name] for q in WHEEL_QUANTITIES.values()})
     perf = evaluate(wheel, soil, values["load"], values["slip"], values["yaw"], options,
                     slip_angle=values.get("slip_angle"), throw=False)
     return {**perf.outputs(), "status": perf.status}
