@@ -11,7 +11,7 @@ reproduction of the paper), both on this public API.
 
 import importlib
 
-from ._version import __version__
+from ._version import __version__ as __version__
 
 # Every public name and the private module that defines it: a name's module is imported
 # the first time the name is used, so that `import diffwheel` (and `diffwheel --help`)
