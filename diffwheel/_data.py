@@ -20,13 +20,16 @@ import numpy as np
 from ._params import BOUNDS, OPERATING_QUANTITIES, WHEEL_QUANTITIES, ParameterError, range_message
 
 # The inputs of a rolling wheel's operating point, from the registry: the wheel's fields
-# and the load and slip (the yaw only enters the steering moment, which is not fitted).
-INPUT_COLUMNS = tuple(WHEEL_QUANTITIES) + tuple(k for k in OPERATING_QUANTITIES if k in ("load", "slip"))
+# and the load and slip (the yaw only enters the steering moment, which is not fitted);
+# the optional ones (grousers, slip angle) may be left out: a smooth wheel running straight.
+_POINT = {**WHEEL_QUANTITIES, **{k: q for k, q in OPERATING_QUANTITIES.items() if q.name != "yaw"}}
+INPUT_COLUMNS = tuple(k for k, q in _POINT.items() if not q.optional)
+OPTIONAL_INPUT_COLUMNS = tuple(k for k, q in _POINT.items() if q.optional)
 # The outputs a single-wheel test rig measures, in `OUTPUT_QUANTITIES` keys.
 MEASURED_OUTPUTS = ("drawbar_pull", "torque", "sinkage")
 SD_SUFFIX = "_sd"
 SD_COLUMNS = tuple(k + SD_SUFFIX for k in MEASURED_OUTPUTS)
-KNOWN_COLUMNS = INPUT_COLUMNS + MEASURED_OUTPUTS + SD_COLUMNS
+KNOWN_COLUMNS = INPUT_COLUMNS + OPTIONAL_INPUT_COLUMNS + MEASURED_OUTPUTS + SD_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,7 +39,9 @@ class TestData:
     **Fields:**
 
     - `source`: where it came from (a path, or `"data"` for a table given in Python).
-    - `inputs`: `{column: (rows,) float64}` of `INPUT_COLUMNS`.
+    - `inputs`: `{column: (rows,) float64}` of `INPUT_COLUMNS` and of the
+      `OPTIONAL_INPUT_COLUMNS` the table has, in the columns' units (`slip_angle_deg` in
+      degrees, the others SI).
     - `values`: `(rows, len(MEASURED_OUTPUTS))` measured outputs, NaN where not measured.
     - `sd`: the same shape, the given standard deviations, NaN where none is given.
     - `lines`: `(rows,)` the line of the file each row was read from (1 is the header;
@@ -114,7 +119,8 @@ def _table(columns: list, cells: list, lines: list | None, source: str) -> TestD
         raise ParameterError(f"{source}: no measurements (the table has no rows)")
     index = {name: j for j, name in enumerate(columns)}
     rows = len(cells)
-    inputs = {k: np.empty(rows) for k in INPUT_COLUMNS}
+    given_inputs = INPUT_COLUMNS + tuple(k for k in OPTIONAL_INPUT_COLUMNS if k in index)
+    inputs = {k: np.empty(rows) for k in given_inputs}
     values = np.full((rows, len(MEASURED_OUTPUTS)), np.nan)
     sd = np.full_like(values, np.nan)
 
@@ -122,10 +128,10 @@ def _table(columns: list, cells: list, lines: list | None, source: str) -> TestD
         return f"{source} row {r + 1}{f' (line {lines[r]})' if from_file else ''}, column {name}"
 
     for r, row in enumerate(cells):
-        for name in INPUT_COLUMNS:
+        for name in given_inputs:
             value = row[index[name]]
             if value is None:
-                raise ParameterError(f"{where(r, name)}: empty; every row needs {', '.join(INPUT_COLUMNS)}")
+                raise ParameterError(f"{where(r, name)}: empty; every row needs {', '.join(given_inputs)}")
             if isinstance(value, str) or not BOUNDS[name].contains(value):
                 raise ParameterError(f"{where(r, name)}: {range_message(name, repr(value) if isinstance(value, str) else f'{value:g}')}")
             inputs[name][r] = value
@@ -157,8 +163,10 @@ def read_csv(path: str | Path) -> TestData:
 
     **Arguments:**
 
-    - `path`: the file: columns `INPUT_COLUMNS` (required), any of `MEASURED_OUTPUTS`,
-      optional `<output>_sd`; SI units; an empty cell is a quantity not measured.
+    - `path`: the file: columns `INPUT_COLUMNS` (required), any of
+      `OPTIONAL_INPUT_COLUMNS` (grousers, slip angle in degrees; a value in every row),
+      any of `MEASURED_OUTPUTS`, optional `<output>_sd`; SI units; an empty cell is a
+      quantity not measured.
 
     **Returns:** a `TestData`; `ParameterError` naming the row and column of the first
     problem (a missing or unknown column, a value out of its range, NaN, a row of the

@@ -46,9 +46,11 @@ from ._data import MEASURED_OUTPUTS, SD_SUFFIX, TestData, load_data
 from ._params import (
     DEFAULT_SOIL,
     NUMERIC_SOIL_KEYS,
+    OPERATING_QUANTITIES,
     OPTION_KEYS,
     SOIL_KEYS,
     SOIL_QUANTITIES,
+    WHEEL_QUANTITIES,
     Options,
     ParameterError,
     Soil,
@@ -200,18 +202,44 @@ def check_priors(priors: dict | None, keys: tuple, flag: str = "prior") -> dict:
 
 # --- the compiled solve -----------------------------------------------------------------
 
-def _predict(x, base: Soil, options: Options, rows, keys):
+def _predict(x, base: Soil, options: Options, rows: dict, keys):
     """The measured outputs at every row, `(rows, outputs)`, their status `(rows,)` and
-    whether the soil is inside its joint ranges (c1 + c2 < 1, n + n1 > 0)."""
+    whether the soil is inside its joint ranges (c1 + c2 < 1, n + n1 > 0). `rows`: the
+    input columns (`_model_rows`), in model units."""
     soil = soil_from_vector(x, base, keys)
 
-    def one(diameter, width, load, slip):
-        r = rolling_performance(Wheel(diameter, width), soil, load, slip, options, throw=False)
+    def one(point):
+        wheel = Wheel(point["diameter"], point["width"], point.get("grouser_height"), point.get("grouser_count"))
+        r = rolling_performance(wheel, soil, point["load"], point["slip"], options,
+                                slip_angle=point.get("slip_angle"), throw=False)
         return jnp.stack([getattr(r, k) for k in MEASURED_OUTPUTS]), r.status
 
-    pred, status = jax.vmap(one)(*rows)
+    pred, status = jax.vmap(one)(rows)
     valid = (soil.c1 + soil.c2 < 1) & (soil.n + jnp.minimum(soil.n1, 0.0) > 0)
     return pred, status, valid
+
+
+def _model_rows(inputs: dict, length: int | None = None) -> dict:
+    """`{model name: array}` of a table's input columns, in model units (the slip angle in
+    rad), padded to `length` rows by repeating the first."""
+    quantities = {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES}
+    return {quantities[k].name: jnp.asarray(_padded(np.asarray(quantities[k].to_model(v)), length or len(v), None))
+            for k, v in inputs.items()}
+
+
+def _group(data: TestData, row: int) -> tuple:
+    """The wheel and operating point of `row` but its slip: one curve of the figure."""
+    return tuple(float(v[row]) for k, v in data.inputs.items() if k != "slip")
+
+
+def _describe_group(data: TestData, group: tuple) -> str:
+    """"D 0.3 m, B 0.15 m, W 49 N", in the registry's symbols and the columns' units."""
+    quantities = {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES}
+    names = [k for k in data.inputs if k != "slip"]
+    def unit(q):
+        return "°" if q.degrees else "" if q.unit == DIMENSIONLESS else f" {q.unit}"
+
+    return ", ".join(f"{quantities[k].symbol} {v:g}{unit(quantities[k])}" for k, v in zip(names, group))
 
 
 def _to_x(u, coordinates):
@@ -463,11 +491,11 @@ class FitResult:
 
         plt = pyplot()
         data, outputs = self.data, list(self.residuals)
-        groups = sorted({(data.inputs["diameter"][r], data.inputs["width"][r], data.inputs["load"][r])
-                         for r in range(data.rows)})
+        groups = sorted({_group(data, r) for r in range(data.rows)})
         grid = {g: np.linspace(*_slip_span(data, g), points) for g in groups}
-        rows = tuple(jnp.asarray(np.concatenate([np.full(points, g[j]) for g in groups])) for j in range(3))
-        rows = rows + (jnp.asarray(np.concatenate([grid[g] for g in groups])),)
+        others = [k for k in data.inputs if k != "slip"]
+        curves = {k: np.concatenate([np.full(points, g[j]) for g in groups]) for j, k in enumerate(others)}
+        rows = _model_rows({**curves, "slip": np.concatenate([grid[g] for g in groups])})
         x = jnp.asarray([self.values[k] for k in self.keys])
         pred, jac = (np.asarray(a) for a in _curves(x, self.soil, self.options, rows, self.keys))
         band = np.sqrt(np.maximum(np.einsum("nkp,pq,nkq->nk", jac, self.covariance, jac), 0.0))
@@ -484,9 +512,8 @@ class FitResult:
                                 alpha=0.12, lw=0)
                 ax.fill_between(grid[g], y - 2 * s, y + 2 * s, color=colour, alpha=0.3, lw=0)
                 ax.plot(grid[g], y, color=colour, lw=1.2,
-                        label=f"D {g[0]:g} m, B {g[1]:g} m, W {g[2]:g} N" if a == 0 else None)
-                rows_g = [r for r in range(data.rows) if (data.inputs["diameter"][r], data.inputs["width"][r],
-                                                         data.inputs["load"][r]) == g and data.measured[r, j]]
+                        label=_describe_group(data, g) if a == 0 else None)
+                rows_g = [r for r in range(data.rows) if _group(data, r) == g and data.measured[r, j]]
                 yerr = 2 * data.sd[rows_g, j] if np.isfinite(data.sd[rows_g, j]).all() else None
                 ax.errorbar(data.inputs["slip"][rows_g], data.values[rows_g, j], yerr=yerr, fmt="o", ms=3.5,
                             color=colour, lw=0.8)
@@ -533,8 +560,7 @@ def _output_quantity(key):
 
 
 def _slip_span(data: TestData, group) -> tuple:
-    rows = [r for r in range(data.rows)
-            if (data.inputs["diameter"][r], data.inputs["width"][r], data.inputs["load"][r]) == group]
+    rows = [r for r in range(data.rows) if _group(data, r) == group]
     slips = data.inputs["slip"][rows]
     return float(slips.min()), float(slips.max()) if slips.max() > slips.min() else float(slips.min()) + 1e-3
 
@@ -669,7 +695,8 @@ def fit(data, fit, *, soil=DEFAULT_SOIL, settings: dict | None = None, priors: d
     **Arguments:**
 
     - `data`: a CSV path, a mapping of columns (dict, DataFrame) or a `TestData`: one row
-      per measurement, columns diameter, width, load, slip (SI), any of drawbar_pull,
+      per measurement, columns diameter, width, load, slip (SI), optionally
+      grouser_height, grouser_count, slip_angle_deg (`OPTIONAL_INPUT_COLUMNS`), any of drawbar_pull,
       torque, sinkage (empty or NaN: not measured) and optionally `<output>_sd`.
     - `fit`: the keys to fit (a list or a comma-separated string; `FIT_KEYS`).
     - `soil`: the starting soil: a preset name, a soil TOML file or a `Soil`.
@@ -703,7 +730,7 @@ def fit(data, fit, *, soil=DEFAULT_SOIL, settings: dict | None = None, priors: d
     u_starts = jnp.asarray(_starts(base, keys, coordinates, starts, seed))
 
     bucket = -(-table.rows // _ROW_BUCKET) * _ROW_BUCKET
-    rows = tuple(jnp.asarray(_padded(table.inputs[k], bucket, None)) for k in ("diameter", "width", "load", "slip"))
+    rows = _model_rows(table.inputs, bucket)
     observed = jnp.asarray(_padded(np.nan_to_num(table.values), bucket, 0.0))
     given = np.isfinite(table.sd)
     # First weights of an estimated output: its spread (only the outputs' relative weights

@@ -633,8 +633,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_pareto)
 
     p = command("fit",
-                "DATA.csv has one row per measurement: diameter, width, load, slip (SI) and any of drawbar_pull, "
-                "torque, sinkage (an empty cell: not measured), optionally drawbar_pull_sd, torque_sd, sinkage_sd "
+                "DATA.csv has one row per measurement: diameter, width, load, slip (SI), optionally grouser_height, "
+                "grouser_count, slip_angle_deg, and any of drawbar_pull, torque, sinkage (an empty cell: not measured), optionally drawbar_pull_sd, torque_sd, sinkage_sd "
                 "(else each output's noise is estimated from its residuals). Several wheels and loads fit one soil.")
     p.add_argument("data", metavar="DATA.csv", help="the measured test series (CSV with a header row)")
     p.add_argument("--fit", required=True, metavar="KEY,KEY,...",

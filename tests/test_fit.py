@@ -210,6 +210,41 @@ def test_bad_options_are_one_line_naming_the_option(data_file, capsys, extra, ne
     assert err.count("\n") == 1 and all(n in err for n in needles), err
 
 
+def _grousered_series():
+    """Noise-free tests of a grousered wheel at a slip angle, from the reference's `travel`."""
+    h_g, n_g, beta_deg = 0.01, 18.0, 10.0
+    soil = fd.reference_soil()
+    rows = []
+    for diameter, width in fd.WHEELS:
+        for load in fd.LOADS:
+            for slip in fd.SLIPS[1::2]:
+                r = fd.ref.travel(diameter, width, load, float(slip), soil, slip_angle=math.radians(beta_deg),
+                                  grouser_height=h_g, grouser_count=n_g)
+                rows.append((diameter, width, h_g, n_g, load, float(slip), beta_deg, *(r[k] for k in fd.OUTPUTS)))
+    names = ("diameter", "width", "grouser_height", "grouser_count", "load", "slip", "slip_angle_deg", *fd.OUTPUTS)
+    table = dict(zip(names, np.array(rows).T))
+    table.update({f"{k}_sd": np.full(len(rows), s) for k, s in fd.NOISE.items()})
+    return table
+
+
+def test_grousers_and_slip_angle_columns_enter_the_fit():
+    table = _grousered_series()
+    keys = ("c", "phi_deg", "K")
+    fixed = {k: v for k, v in fd.TRUTH_DEG.items() if k not in keys}
+    result = dw.fit(table, keys, settings=fixed, starts=4)
+    assert result.converged and result.chi_squared < 1e-6
+    for k in keys:
+        assert result.values[k] == pytest.approx(fd.TRUTH_DEG[k], rel=1e-5), k
+    # An optional column, once given, needs a value in every row; its range is the registry's.
+    for column, value, needles in (("grouser_height", np.nan, ["row 2", "grouser_height"]),
+                                   ("slip_angle_deg", 60.0, ["row 2", "slip_angle_deg", "45"])):
+        bad = {k: v.copy() for k, v in table.items()}
+        bad[column][1] = value
+        with pytest.raises(dw.ParameterError) as err:
+            dw.fit(bad, keys, settings=fixed)
+        assert all(n in str(err.value) for n in needles), str(err.value)
+
+
 def test_sd_columns_are_checked_where_the_output_is_measured(tmp_path):
     table = fd.noisy(fd.series(wheels=((0.3, 0.15),), loads=(50.0,), slips=(0.1, 0.3, 0.5)), 0, with_sd=True)
     table["torque_sd"][1] = 0.0
