@@ -68,6 +68,8 @@ import fit_data  # noqa: E402
 import reference  # noqa: E402
 
 TARGETS = {"full_chi_points_per_second": 100_000, "rolling_points_per_second": 250_000,
+           # The full model of a grousered wheel at a slip angle.
+           "travel_points_per_second": 100_000,
            "gradient_over_forward": 3.0, "compile_seconds": 10.0, "sweep_peak_rss_gb": 2.0,
            "speedup_over_scipy": 5_000, "optimisation_seconds": 10.0,
            # Whole command-line processes, as multiples of the SciPy reference's one-point process.
@@ -82,11 +84,14 @@ _AT_MOST = ("gradient_over_forward", "compile_seconds", "sweep_peak_rss_gb", "op
 # The random points: the paper's soil, wheels and loads around its operating points.
 RANGES = dict(diameter=(0.2, 0.4), width=(0.1, 0.2), load=(20.0, 80.0), slip=(0.05, 0.6))
 YAW = np.radians(25.0)
+# Grousers and slip angle of the travel benchmark (m, count, rad).
+TRAVEL_RANGES = dict(grouser_height=(0.0, 0.02), grouser_count=(12.0, 24.0), slip_angle=(0.0, np.radians(30.0)))
 
 
-def random_points(count: int, seed: int = 0) -> dict:
+def random_points(count: int, seed: int = 0, travel: bool = False) -> dict:
     rng = np.random.default_rng(seed)
-    points = {k: rng.uniform(lo, hi, count) for k, (lo, hi) in RANGES.items()}
+    ranges = {**RANGES, **(TRAVEL_RANGES if travel else {})}
+    points = {k: rng.uniform(lo, hi, count) for k, (lo, hi) in ranges.items()}
     points["yaw"] = np.full(count, YAW)
     return points
 
@@ -457,6 +462,7 @@ def main(argv=None) -> int:
         "compile_seconds": compile_seconds({k: v[:chunk] for k, v in points.items()}, soil, options),
         "full_chi_points_per_second": throughput(_batch.evaluate_chunk, points, soil, options),
         "rolling_points_per_second": throughput(_batch.sharded(rolling_outputs), points, soil, options),
+        "travel_points_per_second": throughput(_batch.evaluate_chunk, random_points(count, travel=True), soil, options),
         "gradient": gradient_ratio_on_one_core(4096 if args.quick else 16384),
         "gradient_unpinned": gradient_ratio(4096 if args.quick else 16384, soil, options),
         "gradient_one_call": gradient_ratio_on_one_core(4096 if args.quick else 16384, per_call=1 << 40),
@@ -477,6 +483,7 @@ def main(argv=None) -> int:
     }
     measured = {"full_chi_points_per_second": results["full_chi_points_per_second"],
                 "rolling_points_per_second": results["rolling_points_per_second"],
+                "travel_points_per_second": results["travel_points_per_second"],
                 "gradient_over_forward": results["gradient"]["gradient_over_forward"],
                 "compile_seconds": results["compile_seconds"], "sweep_peak_rss_gb": sweep["peak_rss_gb"],
                 "speedup_over_scipy": results["speedup_over_scipy"]["sweep_end_to_end"],
