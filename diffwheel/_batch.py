@@ -31,6 +31,7 @@ from ._params import (
     ParameterError,
     Soil,
     Wheel,
+    _left_out,
 )
 
 OPERATING_INPUTS = tuple(POINT_QUANTITIES)
@@ -60,7 +61,7 @@ def point_outputs(values: dict, soil: Soil, options: Options) -> dict:
     - `soil`, `options`: the fixed inputs.
     """
     soil = eqx.tree_at(lambda s: [getattr(s, k) for k in SOIL_INPUTS if k in values], soil,
-                       [jnp.asarray(values[k], jnp.float64) for k in SOIL_INPUTS if k in values])
+                       [jnp.asarray(values[k], jnp.float64) for k in SOIL_INPUTS if k in values], is_leaf=_left_out)
     options = eqx.tree_at(lambda o: [getattr(o, k) for k in OPTION_INPUTS if k in values], options,
                           [jnp.asarray(values[k], jnp.float64) for k in OPTION_INPUTS if k in values])
     wheel = Wheel(**{q.name: values.get(q.name) if q.optional else values[q.name] for q in WHEEL_QUANTITIES.values()})

@@ -57,6 +57,7 @@ from ._params import (
     Wheel,
     build_inputs,
     check_value,
+    given,
     resolve_inputs,
     soil_from_vector,
     soil_vector,
@@ -215,7 +216,7 @@ def _predict(x, base: Soil, options: Options, rows: dict, keys):
         return jnp.stack([getattr(r, k) for k in MEASURED_OUTPUTS]), r.status
 
     pred, status = jax.vmap(one)(rows)
-    valid = (soil.c1 + soil.c2 < 1) & (soil.n + jnp.minimum(soil.n1, 0.0) > 0)
+    valid = (soil.c1 + soil.c2 < 1) & (soil.n + jnp.minimum(given(soil.n1), 0.0) > 0)
     return pred, status, valid
 
 

@@ -85,6 +85,18 @@ def _check_fields(module) -> None:
             raise ParameterError(f"{q.key} must be one of {', '.join(map(str, q.choices))}, got {value!r}")
 
 
+def given(value):
+    """An optional input's value, 0 where it is left out (None): the value whose results
+    leaving it out gives."""
+    return 0.0 if value is None else value
+
+
+def _left_out(x) -> bool:
+    """`eqx.tree_at`'s `is_leaf` for fields that may be left out: None is a node to
+    replace (by default it is an empty subtree, which cannot be)."""
+    return x is None
+
+
 def _f(*args, optional: bool = False, **kw):
     """A float64 field; positional arguments are its `quantity`. An `optional` field may
     be None (left out), which is not a pytree leaf: the model then leaves out its terms
@@ -120,8 +132,9 @@ class Soil(eqx.Module):
     - `c1`, `c2`: coefficients of the maximum-stress angle θm = (c1 + c2·i)·θf (Eq. 1).
     - `gamma`: unit weight of the soil, N/m³ (density × the gravity of the test).
     - `K_lateral`: shear deformation modulus of the side walls, m.
-    - `n1`: slip coefficient of the sinkage exponent, n(i) = n + n1·i (–, default 0;
-      Ding et al. 2011, J. Terramechanics 48(1), doi:10.1016/j.jterra.2010.08.001).
+    - `n1`: slip coefficient of the sinkage exponent, n(i) = n + n1·i (–; None, the
+      default, leaves it out: n(i) = n, and 0 gives the same results; Ding et al. 2011,
+      J. Terramechanics 48(1), doi:10.1016/j.jterra.2010.08.001).
     - `kc_prime`, `kphi_prime`: Reece's dimensionless moduli k′c, k′φ (–, default 0),
       read by the `Reece` pressure law only.
     """
@@ -136,8 +149,8 @@ class Soil(eqx.Module):
     c2: jax.Array = _f("c2", "1", "c2", "θm = (c1 + c2·i)·θf (Eq. 1): slip part", 0, 1, "[)")
     gamma: jax.Array = _f("gamma", "N/m^3", "γ", "unit weight (density × gravity of the test)", 0, 1e5)
     K_lateral: jax.Array = _f("K_lateral", "m", "K_lat", "shear deformation modulus of the side walls", 0, 1, "(]")
-    n1: jax.Array = _f("n1", "1", "n1", "slip coefficient of the sinkage exponent, n(i) = n + n1·i", -3, 3,
-                       default=0.0)
+    n1: jax.Array | None = _f("n1", "1", "n1", "slip coefficient of the sinkage exponent, n(i) = n + n1·i", -3, 3,
+                              optional=True, default=None)
     kc_prime: jax.Array = _f("kc_prime", "1", "k′c", "Reece's dimensionless cohesive modulus", 0, None, "[)",
                              default=0.0)
     kphi_prime: jax.Array = _f("kphi_prime", "1", "k′φ", "Reece's dimensionless frictional modulus", 0, None, "[)",
@@ -145,7 +158,7 @@ class Soil(eqx.Module):
 
     def __check_init__(self):
         _check_fields(self)
-        n, n1 = _concrete(self.n), _concrete(self.n1)
+        n, n1 = _concrete(self.n), None if self.n1 is None else _concrete(self.n1)
         if n is not None and n1 is not None and np.any(n + np.minimum(n1, 0.0) <= 0):
             raise ParameterError(f"n1 must be > -n so that the sinkage exponent n + n1·i stays positive at every "
                                  f"slip, got n + n1 = {float(np.min(n + n1)):g}")
@@ -163,8 +176,10 @@ class Soil(eqx.Module):
 
     def sinkage_exponent(self, slip):
         """n(i) = n + n1·i, the sinkage exponent at slip i (Ding et al. 2011), used by every
-        pressure law wherever the wheel runs at that slip."""
-        return self.n + self.n1 * slip
+        pressure law wherever the wheel runs at that slip; n where `n1` is left out (None),
+        so that the programs of a soil without slip-sinkage carry no slip in the exponent
+        (its derivative costs every rim node a term in the reverse pass)."""
+        return self.n if self.n1 is None else self.n + self.n1 * slip
 
 
 # Grousers of flight and prototype wheels are 5–20 mm high (MER, Yutu, Pragyan, Rashid),
@@ -438,7 +453,7 @@ def build_inputs(settings: dict | None = None, soil: str | Soil = DEFAULT_SOIL,
 
 def soil_vector(soil: Soil, keys=SOIL_KEYS) -> np.ndarray:
     """The soil's values of `keys` (`SOIL_KEYS`, angles in degrees) as one float64 vector."""
-    return np.array([float(SOIL_QUANTITIES[k].from_model(np.asarray(getattr(soil, SOIL_QUANTITIES[k].name))))
+    return np.array([float(SOIL_QUANTITIES[k].from_model(np.asarray(given(getattr(soil, SOIL_QUANTITIES[k].name)))))
                      for k in keys])
 
 
@@ -447,7 +462,7 @@ def soil_from_vector(vector, base: Soil, keys=SOIL_KEYS) -> Soil:
     that gradients and fits see the soil as a flat vector with the other keys fixed."""
     qs = [SOIL_QUANTITIES[k] for k in keys]
     return eqx.tree_at(lambda s: [getattr(s, q.name) for q in qs], base,
-                       [q.to_model(vector[j], xp=jnp) for j, q in enumerate(qs)])
+                       [q.to_model(vector[j], xp=jnp) for j, q in enumerate(qs)], is_leaf=_left_out)
 
 
 def load_toml(path: str | Path) -> dict:
@@ -505,7 +520,7 @@ def _field_defaults(module, quantities_: dict) -> dict:
         if q.name in fields:
             value = fields[q.name]
             values[key] = (value.name if isinstance(value, eqx.Module)
-                           else float(q.from_model(value)) if q.kind is float else value)
+                           else float(q.from_model(given(value))) if q.kind is float else value)
     return values
 
 

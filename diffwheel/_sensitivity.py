@@ -28,11 +28,13 @@ SENSITIVITY_OUTPUTS = ("chi", "psi", "eta_s", "drawbar_pull", "torque", "steerin
 # At a slip angle, also the lateral outputs.
 LATERAL_OUTPUTS = ("lateral_force", "aligning_moment")
 # The inputs, in the units users give them (φ, β in degrees): geometry, the operating
-# point, and every numeric soil key; the optional ones (grousers, slip angle) only where
-# the point has them.
+# point, and every numeric soil key; the optional point inputs (grousers, slip angle) only
+# where the point has them. A soil key left out (n1) has its sensitivity at 0: how much
+# the answer would move with it.
 _INPUT_QUANTITIES = {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES, **{k: SOIL_QUANTITIES[k] for k in NUMERIC_SOIL_KEYS}}
 _POINT_KEYS = tuple(k for k in {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES})
-SENSITIVITY_INPUTS = tuple(k for k, q in _INPUT_QUANTITIES.items() if not q.optional)
+_OPTIONAL_POINT_KEYS = tuple(k for k in _POINT_KEYS if _INPUT_QUANTITIES[k].optional)
+SENSITIVITY_INPUTS = tuple(k for k in _INPUT_QUANTITIES if k not in _OPTIONAL_POINT_KEYS)
 
 
 def sensitivity_keys(wheel: Wheel, slip_angle=None) -> tuple[tuple, tuple]:
@@ -41,7 +43,7 @@ def sensitivity_keys(wheel: Wheel, slip_angle=None) -> tuple[tuple, tuple]:
     SENSITIVITY_OUTPUTS with LATERAL_OUTPUTS at a slip angle."""
     given = {"grouser_height": wheel.grousered, "grouser_count": wheel.grousered,
              "slip_angle_deg": slip_angle is not None}
-    inputs = tuple(k for k, q in _INPUT_QUANTITIES.items() if not q.optional or given[k])
+    inputs = tuple(k for k in _INPUT_QUANTITIES if k not in _OPTIONAL_POINT_KEYS or given[k])
     return inputs, SENSITIVITY_OUTPUTS + (LATERAL_OUTPUTS if slip_angle is not None else ())
 
 

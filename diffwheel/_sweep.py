@@ -50,6 +50,7 @@ from ._params import (
     ParameterError,
     Soil,
     check_value,
+    given,
     soil_preset,
 )
 from ._traces import code_fingerprint
@@ -334,7 +335,7 @@ def fixed_inputs(soil: Soil, options: Options, coords: dict) -> dict:
             continue
         value = getattr(soil if key in SOIL_QUANTITIES else options, q.name)
         fixed[key] = (value.name if isinstance(value, eqx.Module) else str(value).lower() if q.kind is bool
-                      else value if q.kind is int else float(q.from_model(np.asarray(value))))
+                      else value if q.kind is int else float(q.from_model(np.asarray(given(value)))))
     fixed["nodes"] = options.nodes
     return fixed
 
