@@ -4,6 +4,7 @@ was extended for them independently of the model)."""
 
 import json
 
+import jax
 import numpy as np
 import pytest
 from helpers import (
@@ -75,6 +76,23 @@ def test_n1_moves_the_answer_and_zero_is_the_reference():
     assert np.all(np.abs(np.asarray(with_n1)[:, 0] / np.asarray(base)[:, 0] - 1) > 1e-3)  # θf moves
     for row, got in zip(without, np.asarray(base)):
         np.testing.assert_allclose(got, reference_outputs(row), rtol=1e-8, atol=1e-10 * output_scale(row).max())
+
+
+def test_a_soil_without_n1_leaves_the_slip_out_of_the_exponent():
+    soil = dw.soil_preset()
+    assert soil.n1 is None and dw.build_inputs({"n1": 0.0})[0].n1 == 0.0
+    zero = dw.soil_from_vector(np.zeros(1), soil, ("n1",))
+    # The same numbers, to the last bit ...
+    outputs = [dw.evaluate(dw.Wheel(0.3, 0.15), s, 49.0, 0.3, 0.4).outputs() for s in (soil, zero)]
+    assert {k: float(v).hex() for k, v in outputs[0].items()} == {k: float(v).hex() for k, v in outputs[1].items()}
+
+    # ... from a smaller reverse pass.
+    def chi_gradient(s):
+        return jax.grad(lambda d, i: dw.evaluate(dw.Wheel(d, 0.15), s, 49.0, i, 0.4, throw=False).chi,
+                        argnums=(0, 1))
+
+    size = [len(jax.make_jaxpr(chi_gradient(s))(0.3, 0.3).eqns) for s in (soil, zero)]
+    assert size[0] < size[1], size
 
 
 def test_reece_is_chosen_by_name_everywhere(capsys):
