@@ -32,8 +32,8 @@ def compiler_options() -> dict:
 
 def jit(fun=None, **kwargs):
     """`jax.jit(fun, **kwargs)` compiled with `compiler_options()`; usable as a decorator,
-    with or without arguments. For diffwheel's own functions without static arguments,
-    a call at concrete inputs runs the program traced once and stored on disk
+    with or without arguments. For diffwheel's own functions (static arguments by name
+    only), a call at concrete inputs runs the program traced once and stored on disk
     (`_traces`), so that a new process does not trace the model again.
 
     The `jax.jit` object is made at the first call, not here: probing the options starts
@@ -48,7 +48,10 @@ def jit(fun=None, **kwargs):
         nonlocal compiled
         if compiled is None:
             jitted = jax.jit(fun, compiler_options=compiler_options(), **kwargs)
-            compiled = TracedFunction(fun, jitted, compiler_options()) if storable(fun) and not kwargs else jitted
+            storable_here = storable(fun) and set(kwargs) <= {"static_argnames"}
+            static = kwargs.get("static_argnames", ())
+            compiled = (TracedFunction(fun, jitted, compiler_options(), (static,) if isinstance(static, str) else static)
+                        if storable_here else jitted)
         return compiled(*args, **kw)
 
     return call

@@ -23,6 +23,7 @@ import functools
 import hashlib
 import importlib.metadata
 import importlib.util
+import inspect
 import os
 import pickle
 import sys
@@ -120,36 +121,48 @@ def _warn(message: str) -> None:
 
 class TracedFunction:
     """`fun` run through stored traces at concrete inputs, and through `fallback` (its
-    `jax.jit`) under an outer transformation or where no trace can be stored."""
+    `jax.jit`) under an outer transformation or where no trace can be stored.
 
-    def __init__(self, fun, fallback, compiler_options: dict):
+    Arguments named in `static_argnames` are part of the program: their values go into
+    the key by their `repr`, so they must be plain values (strings, numbers, tuples,
+    frozen dataclasses); a value whose repr names an object's address runs `fallback`.
+    """
+
+    def __init__(self, fun, fallback, compiler_options: dict, static_argnames=()):
         self.fun, self.fallback, self.compiler_options = fun, fallback, compiler_options
         self.name = f"{fun.__module__}.{fun.__qualname__}"
+        self.static = tuple(static_argnames)
+        self.signature = inspect.signature(fun)
         self.entries: dict = {}
 
     def __call__(self, *args, **kwargs):
-        if kwargs:
+        bound = self.signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        static = {k: bound.arguments[k] for k in self.static}
+        names = tuple(k for k in bound.arguments if k not in static)
+        described = repr(sorted(static.items()))
+        if " at 0x" in described:
             return self.fallback(*args, **kwargs)
-        leaves_paths, tree = jax.tree_util.tree_flatten_with_path(args)
-        leaves = [leaf for _, leaf in leaves_paths]
-        converted = _strong(leaves)
+        leaves_paths, tree = jax.tree_util.tree_flatten_with_path(tuple(bound.arguments[k] for k in names))
+        converted = _strong([leaf for _, leaf in leaves_paths])
         if converted is None:
-            return self.fallback(*args)
+            return self.fallback(*args, **kwargs)
         leaves, signature = converted
-        memo = (tree, signature)
+        memo = (tree, signature, described)
         entry = self.entries.get(memo)
         if entry is None:
             paths = tuple(jax.tree_util.keystr(path) for path, _ in leaves_paths)
-            entry = self.entries[memo] = self._entry(tree, paths, signature)
+            entry = self.entries[memo] = self._entry(tree, paths, signature, names, static, described)
         if entry is False:
-            return self.fallback(*args)
+            return self.fallback(*args, **kwargs)
         return jax.tree.unflatten(entry.out_tree, entry.run(*leaves))
 
-    def _entry(self, tree, paths, signature):
+    def _entry(self, tree, paths, signature, names, static, described):
         """The stored trace for these inputs, made and stored if there is none; False if
         `fun` cannot be exported."""
         folder = _directory()
-        path = None if folder is None else folder / (_key(self.name, tree, paths, signature) + _SUFFIX)
+        key = _key(self.name, tree, (names, paths, described), signature)
+        path = None if folder is None else folder / (key + _SUFFIX)
         if path is not None and path.exists():
             try:
                 stored = pickle.loads(path.read_bytes())
@@ -160,7 +173,8 @@ class TracedFunction:
         fun, out_trees = self.fun, []
 
         def flat(*leaves):
-            out, out_tree = jax.tree.flatten(fun(*jax.tree.unflatten(tree, leaves)))
+            arguments = dict(zip(names, jax.tree.unflatten(tree, leaves)))
+            out, out_tree = jax.tree.flatten(fun(**arguments, **static))
             out_trees.append(out_tree)
             return out
 
