@@ -459,10 +459,14 @@ def soil_vector(soil: Soil, keys=SOIL_KEYS) -> np.ndarray:
 
 def soil_from_vector(vector, base: Soil, keys=SOIL_KEYS) -> Soil:
     """`base` with `keys` set from `vector` (the inverse of `soil_vector`); traceable, so
-    that gradients and fits see the soil as a flat vector with the other keys fixed."""
-    qs = [SOIL_QUANTITIES[k] for k in keys]
-    return eqx.tree_at(lambda s: [getattr(s, q.name) for q in qs], base,
-                       [q.to_model(vector[j], xp=jnp) for j, q in enumerate(qs)], is_leaf=_left_out)
+    that gradients and fits see the soil as a flat vector with the other keys fixed.
+
+    A key `base` leaves out (None) stays out where the vector gives it a concrete 0, the
+    value it stands for: a round trip through `soil_vector` keeps the soil's programs."""
+    qs = [(j, SOIL_QUANTITIES[k]) for j, k in enumerate(keys)]
+    qs = [(j, q) for j, q in qs if not (getattr(base, q.name) is None and _concrete(vector[j]) == 0)]
+    return eqx.tree_at(lambda s: [getattr(s, q.name) for _, q in qs], base,
+                       [q.to_model(vector[j], xp=jnp) for j, q in qs], is_leaf=_left_out)
 
 
 def load_toml(path: str | Path) -> dict:

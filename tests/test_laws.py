@@ -80,8 +80,11 @@ def test_n1_moves_the_answer_and_zero_is_the_reference():
 
 def test_a_soil_without_n1_leaves_the_slip_out_of_the_exponent():
     soil = dw.soil_preset()
-    assert soil.n1 is None and dw.build_inputs({"n1": 0.0})[0].n1 == 0.0
-    zero = dw.soil_from_vector(np.zeros(1), soil, ("n1",))
+    zero = dw.build_inputs({"n1": 0.0})[0]
+    assert soil.n1 is None and zero.n1 == 0.0
+    # A round trip through the flat vector keeps the key left out; a value other than 0 sets it.
+    assert dw.soil_from_vector(dw.soil_vector(soil), soil).n1 is None
+    assert float(dw.soil_from_vector(np.full(1, 0.2), soil, ("n1",)).n1) == 0.2
     # The same numbers, to the last bit ...
     outputs = [dw.evaluate(dw.Wheel(0.3, 0.15), s, 49.0, 0.3, 0.4).outputs() for s in (soil, zero)]
     assert {k: float(v).hex() for k, v in outputs[0].items()} == {k: float(v).hex() for k, v in outputs[1].items()}
