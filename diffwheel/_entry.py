@@ -15,6 +15,7 @@ COMMANDS = {
     "sensitivity": "gradients and elasticities of every output to every input",
     "optimise": "the objective-maximising wheel under size and torque constraints",
     "pareto": "traction-steering trade-off of chi-optimal wheels over A1",
+    "design": "the wheel of a rover's mission, robust to the soil's uncertainty",
     "fit": "calibrate soil parameters to measured wheel tests, with standard errors",
     "soils": "the soil presets, their values and sources",
 }

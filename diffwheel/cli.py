@@ -496,6 +496,58 @@ def cmd_pareto(args) -> int:
     return 1 if failed else 0
 
 
+def cmd_design(args) -> int:
+    from .optim import _mission as mission
+    from .optim import _mission_front as front_
+    from .optim._rover import load_rover
+
+    if args.out:
+        check_output(args.out, "--out", kind="folder", overwrite=args.overwrite)
+    if not 1 <= args.starts <= 1024:
+        raise ParameterError(f"starts must be an integer in [1, 1024], got {args.starts}")
+    spec = load_rover(args.rover)
+    problem = mission.MissionProblem(spec, args.objective, samples=args.samples, confidence=args.confidence)
+    result = mission.design(problem, starts=args.starts, progress=sys.stderr)
+    summary = {**result.design, **mission.design_metrics(spec, problem, result.design),
+               "active_constraints": result.active_constraints, "objective": args.objective,
+               "status": result.status, "converged": result.converged, "message": result.message,
+               "constraints": result.constraints, "samples": problem.samples if spec.uncertain else 0,
+               "confidence": args.confidence if spec.uncertain else None, "evaluations": result.evaluations}
+    if result.status == "infeasible":
+        print(f"diffwheel: error: {result.message}", file=sys.stderr)
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        return 1
+    if not result.converged:
+        warn(result.message)
+    samples = front_.report_samples(spec, problem, result.design)
+    summary["distribution"] = front_.summary_distribution(samples)
+    if samples:
+        summary["margin_coverage"] = float(np.mean(samples["drawbar_pull_margin"] >= 0.0))
+    front = None
+    if args.pareto:
+        front = front_.mission_front(spec, front_.weight_grid(args.points), samples=args.samples if spec.uncertain
+                                     else 1, confidence=args.confidence, starts=max(2, args.starts // 2),
+                                     progress=sys.stderr)
+        summary["front"] = front
+    if args.out:
+        front_.write_report(args.out, spec, problem, summary, samples, front)
+    if args.json:
+        print(json.dumps({**summary, "inputs": spec.inputs}, indent=2))
+    else:
+        print(f"design: D = {summary['diameter']:.5g} m, B = {summary['width']:.5g} m, grouser height = "
+              f"{summary['grouser_height']:.4g} m, slip = {summary['slip']:.4g} ({result.status})")
+        print(f"energy per metre {summary['energy_per_metre']:.5g} J/m, wheel mass {summary['wheel_mass']:.4g} kg, "
+              f"climbable slope {summary['max_slope_deg']:.4g} deg, drawbar-pull margin "
+              f"{summary['drawbar_pull_margin']:.4g} N (nominal soil)")
+        print(f"active constraints: {', '.join(result.active_constraints) or 'none'}")
+        for k, v in summary["distribution"].items():
+            print(f"{k}: mean {v['mean']:.4g}, p05 {v['p05']:.4g}, p95 {v['p95']:.4g} (fresh soil samples)")
+        if args.out:
+            print(f"wrote {Path(args.out) / 'REPORT.md'}")
+    return 0 if result.converged else 1
+
+
 def _settings(args) -> dict:
     """The --set pairs as `{key: value}`, each key once."""
     keys = [key for key, _ in args.settings]
@@ -631,6 +683,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="FILE.png", help="draw psi against eta_s")
     add_overwrite_argument(p)
     p.set_defaults(run=cmd_pareto)
+
+    p = command("design",
+                "ROVER.toml gives the rover (mass, wheels, gravity, slope_deg, max_torque, wheel_areal_mass), "
+                "the boxes on the design and the soil, optionally [soil_sd] or soil_covariance (docs/design.md).")
+    p.add_argument("rover", metavar="ROVER.toml", help="the rover file")
+    p.add_argument("--objective", default="energy", choices=("energy", "slope", "mass", "chi"),
+                   help="minimise the energy per metre (default) or the wheel mass, or maximise the climbable "
+                        "slope or chi")
+    p.add_argument("--confidence", type=float, default=0.9,
+                   help="probability P with which each constraint must hold over the soil (default 0.9)")
+    p.add_argument("--samples", type=int, default=64,
+                   help="soil samples of the sample-average approximation (default 64; ignored without uncertainty)")
+    p.add_argument("--starts", type=int, default=8, help="starts run together (default 8)")
+    p.add_argument("--pareto", action="store_true",
+                   help="also the front of energy per metre, wheel mass and climbable slope (weighted sums)")
+    p.add_argument("--points", type=int, default=4, help="weights per side of the --pareto simplex (default 4)")
+    p.add_argument("--out", metavar="DIR", help="write REPORT.md and figures into DIR")
+    p.add_argument("--json", action="store_true", help="print the design as one JSON object")
+    add_overwrite_argument(p)
+    p.set_defaults(run=cmd_design)
 
     p = command("fit",
                 "DATA.csv has one row per measurement: diameter, width, load, slip (SI), optionally grouser_height, "

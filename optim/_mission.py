@@ -30,7 +30,7 @@ from diffwheel import Options, ParameterError, Soil, Wheel, jit
 
 from ._problem import MAX_ENTRY_ANGLE
 from ._rover import Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
-from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, _inner_solve, _update, initial_points, to_design
+from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, _inner_solve, _update, initial_points
 
 MISSION_OBJECTIVES = ("energy", "slope", "mass", "chi", "weighted")
 DEFAULT_SAMPLES = 64

@@ -1,0 +1,162 @@
+"""The mission trade-off (energy per metre, wheel mass, climbable slope) and the report
+of a mission design."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+
+from diffwheel import ParameterError
+
+from ._mission import MissionProblem, design, design_metrics, distribution, sample_metrics
+from ._rover import RoverSpec, soil_samples
+
+# Soil samples the report's distributions are drawn from, independent of the design's.
+REPORT_SAMPLES = 1000
+_REPORT_SEED = 12345
+
+
+def weight_grid(points: int) -> np.ndarray:
+    """Weights (w_E, w_m, w_α) on the simplex with `points` values per side (each row sums
+    to 1), the corners first."""
+    if points < 2:
+        raise ParameterError(f"points must be an integer >= 2, got {points}")
+    steps = np.linspace(0.0, 1.0, points)
+    rows = [(a, b, 1.0 - a - b) for a, b in itertools.product(steps, steps) if a + b <= 1.0 + 1e-12]
+    rows = np.clip(np.array(rows), 0.0, 1.0)
+    corners = [i for i, w in enumerate(rows) if np.isclose(w.max(), 1.0)]
+    order = corners + [i for i in range(len(rows)) if i not in corners]
+    return rows[order]
+
+
+def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confidence: float = 0.9, starts: int = 4,
+                  progress=None, **solver) -> list[dict]:
+    """The trade-off of energy per metre, wheel mass and climbable slope by a weighted-sum
+    sweep: for each row of `weights`, minimise w_E E/E₀ + w_m m/m₀ − w_α α/α₀ under the
+    mission's constraints (E₀, m₀, α₀: the box centre's values), one compiled solver for all.
+
+    **Arguments:**
+
+    - `spec`: the rover; `weights`: (k, 3) rows (`weight_grid`).
+    - `samples`, `confidence`: as `MissionProblem`; `starts`, `solver`: as `design`.
+
+    **Returns:** one dict a weight: the weights, the design, its nominal metrics, status.
+    """
+    base = MissionProblem(spec, "weighted", samples=samples, confidence=confidence)
+    centre = {v: float(0.5 * (lo + hi)) for v, lo, hi in zip(base.variables, base.lower, base.upper)}
+    centre.setdefault("grouser_height", 0.0)
+    m0 = design_metrics(spec, base, centre)
+    scales = (max(m0["energy_per_metre"], 1e-9), max(m0["wheel_mass"], 1e-9), max(np.radians(m0["max_slope_deg"]), 1e-3))
+    front = []
+    for w in np.atleast_2d(weights):
+        problem = MissionProblem(spec, "weighted", samples=samples, confidence=confidence, weights=w, scales=scales)
+        result = design(problem, starts=starts, **solver)
+        row = {"weights": [float(v) for v in w], **result.design, **design_metrics(spec, problem, result.design),
+               "status": result.status, "converged": result.converged, "evaluations": result.evaluations}
+        front.append(row)
+        if progress is not None:
+            print(f"design: weights {w.round(3).tolist()}: E = {row['energy_per_metre']:.4g} J/m, wheel mass "
+                  f"{row['wheel_mass']:.4g} kg, slope {row['max_slope_deg']:.4g} deg ({result.status})",
+                  file=progress, flush=True)
+    return front
+
+
+def energy_slope_map(spec: RoverSpec, problem: MissionProblem, d: dict, points: int = 25):
+    """Energy per metre and climbable slope of designs over the (D, B) box, the other
+    variables at `d`'s values (nominal soil): for the report's map."""
+    import jax
+    import jax.numpy as jnp
+
+
+    lo, hi = np.asarray(problem.lower), np.asarray(problem.upper)
+    D, B = np.meshgrid(np.linspace(lo[0], hi[0], points), np.linspace(lo[1], hi[1], points))
+    soils = jax.tree.map(lambda v: jnp.asarray(v)[None], spec.soil)
+    energy, slope = np.empty_like(D), np.empty_like(D)
+    for idx in np.ndindex(D.shape):
+        x = dict(d, diameter=float(D[idx]), width=float(B[idx]))
+        s = sample_metrics(spec, problem, x, soils)
+        energy[idx], slope[idx] = s["energy_per_metre"][0], s["max_slope_deg"][0]
+    return D, B, energy, slope
+
+
+def write_report(out: str | Path, spec: RoverSpec, problem: MissionProblem, summary: dict, samples: dict,
+                 front: list | None = None) -> list[str]:
+    """REPORT.md, design_map.png and distributions.png (and pareto.png) into `out`.
+
+    **Returns:** the names of the files written.
+    """
+    from diffwheel import pyplot, save_figure, write_text
+
+    out = Path(out)
+    out.mkdir(exist_ok=True)
+    plt = pyplot()
+    d = summary
+    D, B, energy, slope = energy_slope_map(spec, problem, d, points=9)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    cs = ax.contourf(D, B, energy, levels=15, cmap="viridis")
+    fig.colorbar(cs, ax=ax, label="energy per metre, J/m (nominal soil)")
+    cl = ax.contour(D, B, slope, levels=8, colors="w", linewidths=0.8)
+    ax.clabel(cl, fmt="%.0f°", fontsize=8)
+    ax.plot([d["diameter"]], [d["width"]], "r*", ms=14, label="design")
+    ax.set_xlabel("diameter D, m")
+    ax.set_ylabel("width B, m")
+    ax.set_title(f"slip {d['slip']:.3g}, grousers {d['grouser_height'] * 1e3:.3g} mm: climbable slope (white)")
+    ax.legend(loc="lower right")
+    save_figure(fig, out / "design_map.png")
+    plt.close(fig)
+    files = ["REPORT.md", "design_map.png"]
+    if samples:
+        fig, axes = plt.subplots(1, len(samples), figsize=(3.2 * len(samples), 3))
+        for ax, (k, v) in zip(np.atleast_1d(axes), samples.items()):
+            ax.hist(v, bins=40, color="C0")
+            ax.set_xlabel(k)
+        axes[0].set_ylabel("soil samples")
+        fig.tight_layout()
+        save_figure(fig, out / "distributions.png")
+        plt.close(fig)
+        files.append("distributions.png")
+    if front:
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        sc = ax.scatter([p["wheel_mass"] for p in front], [p["energy_per_metre"] for p in front],
+                        c=[p["max_slope_deg"] for p in front], cmap="plasma")
+        fig.colorbar(sc, ax=ax, label="climbable slope, deg")
+        ax.set_xlabel("wheel mass, kg")
+        ax.set_ylabel("energy per metre, J/m")
+        save_figure(fig, out / "pareto.png")
+        plt.close(fig)
+        files.append("pareto.png")
+    lines = ["# Mission wheel design", "", f"Rover file: `{spec.source}`.", "",
+             "| quantity | value |", "|---|---|"]
+    units = {"diameter": "m", "width": "m", "grouser_height": "m", "slip": "–", "energy_per_metre": "J/m",
+             "drawbar_pull_margin": "N", "max_slope_deg": "deg", "wheel_mass": "kg", "torque": "N m",
+             "point_turn_moment": "N m"}
+    for k, unit in units.items():
+        if k in d:
+            lines.append(f"| {k} | {d[k]:.6g} {unit} |")
+    lines += ["", f"Active constraints: {', '.join(d['active_constraints']) or 'none'}. Status: {d['status']}.", ""]
+    if d.get("distribution"):
+        lines += [f"Under {len(next(iter(samples.values())))} fresh soil samples:", "",
+                  "| metric | mean | p05 | p95 |", "|---|---|---|---|"]
+        lines += [f"| {k} | {v['mean']:.4g} | {v['p05']:.4g} | {v['p95']:.4g} |" for k, v in d["distribution"].items()]
+        lines += ["", f"Fraction of samples with a drawbar-pull margin >= 0: {d['margin_coverage']:.3f}.", ""]
+    lines += ["![design on the energy–slope map](design_map.png)", ""]
+    if samples:
+        lines += ["![metric distributions](distributions.png)", ""]
+    if front:
+        lines += ["![trade-off](pareto.png)", ""]
+    write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+    return files
+
+
+def report_samples(spec: RoverSpec, problem: MissionProblem, d: dict) -> dict:
+    """Per-sample metrics of design `d` over REPORT_SAMPLES fresh soils (empty without
+    uncertainty)."""
+    if not spec.uncertain:
+        return {}
+    return sample_metrics(spec, problem, d, soil_samples(spec, REPORT_SAMPLES, seed=_REPORT_SEED))
+
+
+def summary_distribution(samples: dict) -> dict:
+    return distribution(samples) if samples else {}
