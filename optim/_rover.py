@@ -164,13 +164,15 @@ def max_slope(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Options = O
     """
     top = math.radians(MAX_SLOPE_DEG)
 
+    # Every input is a parameter of the root, none closed over: under jit and vmap they are
+    # tracers, which a custom derivative rule must receive as arguments.
     def system(alpha, params):
-        rover, wheel, soil, slip = params
+        rover, wheel, soil, slip, options = params
         pull = dw.rolling_performance(wheel, soil, rover.load(alpha), slip, options, throw=False).drawbar_pull
         return pull - rover.downhill_force(alpha), ()
 
     def solve(params):
-        rover_, wheel_, soil_, slip_ = params
+        rover_ = params[0]
         flat = system(jnp.zeros(()), params)[0]
         alpha0 = jnp.clip(jnp.arctan(jnp.maximum(flat, 0.0) / rover_.weight_per_wheel), 0.0, top)
 
@@ -182,7 +184,7 @@ def max_slope(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Options = O
         return alpha, (), system(alpha, params)[0]
 
     root = dw.implicit_root(solve, system)
-    alpha, _, _ = root((rover, wheel, soil, slip))
+    alpha, _, _ = root((rover, wheel, soil, jnp.asarray(slip, jnp.float64), options))
     clipped = (alpha <= 0.0) | (alpha >= top)
     # Derivatives through the root only where it is interior.
     return jnp.where(clipped, jax.lax.stop_gradient(alpha), alpha)

@@ -1,0 +1,119 @@
+"""The rover's mission trade-off by gradients and by NSGA-II, compared by hypervolume.
+
+    python benchmarks/rover_pareto.py [--out FILE.json] [--quick]
+
+The problem is `examples/lunar_rover.toml` on its nominal soil (D, B, slip, grouser height;
+every required slope climbed, the torque limit and the entry angle): minimise the energy per
+metre and the wheel mass, maximise the climbable slope. The gradient front is
+`optim.mission_front` (weighted sums over a simplex grid, augmented-Lagrangian L-BFGS);
+NSGA-II is pymoo's (a benchmark-only dependency: `pip install diffwheel[bench]`), with the
+constraints as pymoo inequality constraints, its population evaluated by the same vmapped
+JAX metrics. Both fronts are scored by pymoo's hypervolume in the objectives
+(E/E₀, m/m₀, −α/α₀) of the box centre's values, from one reference point (the nadir of the
+union of both fronts, plus 10 %).
+
+Model evaluations: NSGA-II's are its population times its generations; the gradient
+front's are its L-BFGS iterations summed over starts and weights, each a value and a
+gradient of the metrics (counted as one evaluation; line-search retrials, rare once
+L-BFGS has its curvature, are not counted, nor the multiplier updates: one per 20
+iterations). The section
+`rover_pareto` of the results file (benchmarks/results.json) is replaced.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(HERE / "results.json"))
+    parser.add_argument("--quick", action="store_true", help="a small NSGA-II run, for a smoke test")
+    args = parser.parse_args(argv)
+    from diffwheel.optim import _mission as mission
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.problem import Problem
+    from pymoo.indicators.hv import HV
+    from pymoo.optimize import minimize
+
+    from diffwheel import optim
+
+    spec = optim.load_rover(ROOT / "examples" / "lunar_rover.toml")
+    spec = dataclasses.replace(spec, soil_keys=(), soil_covariance=None)
+    base = mission.MissionProblem(spec, "weighted")
+    lower, upper = np.asarray(base.lower), np.asarray(base.upper)
+
+    @jax.jit
+    def batch(x):
+        def one(row):
+            wheel = base.wheel(row)
+            m = optim.mission_metrics(spec.rover, wheel, spec.soil, row[2], spec.options)
+            slope = optim.max_slope(spec.rover, wheel, spec.soil, base.upper[2], spec.options)
+            objectives = jnp.stack([jnp.max(m.energy_per_metre), m.wheel_mass, -slope])
+            return objectives, base.sample_constraints(row, (jax.tree.map(lambda v: v[None], m), slope[None], None))[0]
+        return jax.vmap(one)(x)
+
+    weights = optim.weight_grid(4)
+    optim.mission_front(spec, weights[:1], starts=2, max_outer=1)   # compile
+    t = time.perf_counter()
+    front = optim.mission_front(spec, weights, starts=2, max_outer=12, inner_steps=20)
+    gradient_seconds = time.perf_counter() - t
+    gradient_evaluations = sum(p["evaluations"] for p in front)
+    grad_points = np.array([[p["energy_per_metre"], p["wheel_mass"], -np.radians(p["max_slope_deg"])]
+                            for p in front if p["status"] != "infeasible"])
+
+    class Rover(Problem):
+        def __init__(self):
+            super().__init__(n_var=len(lower), n_obj=3, n_ieq_constr=len(base.constraint_names()), xl=lower, xu=upper)
+
+        def _evaluate(self, x, out, *args, **kwargs):
+            f, g = batch(jnp.asarray(x))
+            out["F"], out["G"] = np.asarray(f), np.asarray(g)
+
+    population, generations = (40, 10) if args.quick else (100, 300)
+    batch(jnp.asarray(np.tile(0.5 * (lower + upper), (population, 1))))   # compile
+    t = time.perf_counter()
+    result = minimize(Rover(), NSGA2(pop_size=population), ("n_gen", generations), seed=1, verbose=False)
+    nsga_seconds = time.perf_counter() - t
+    nsga_points = np.atleast_2d(result.F)
+    nsga_evaluations = int(result.algorithm.evaluator.n_eval)
+
+    scale = np.abs(np.array([front[0]["energy_per_metre"], front[0]["wheel_mass"], np.radians(front[0]["max_slope_deg"])]))
+    union = np.vstack([grad_points, nsga_points]) / scale
+    reference = union.max(axis=0) + 0.1 * np.abs(union.max(axis=0) - union.min(axis=0))
+    hv = HV(ref_point=reference)
+    section = {
+        "problem": "examples/lunar_rover.toml, nominal soil: min energy per metre, min wheel mass, max climbable slope",
+        "gradient": {"points": len(grad_points), "evaluations": gradient_evaluations, "seconds": gradient_seconds,
+                     "hypervolume": float(hv(grad_points / scale))},
+        "nsga2": {"population": population, "generations": generations, "points": len(nsga_points),
+                  "evaluations": nsga_evaluations, "seconds": nsga_seconds,
+                  "hypervolume": float(hv(nsga_points / scale))},
+    }
+    section["evaluation_ratio"] = nsga_evaluations / max(gradient_evaluations, 1)
+    section["hypervolume_ratio"] = section["gradient"]["hypervolume"] / max(section["nsga2"]["hypervolume"], 1e-300)
+    print(json.dumps(section, indent=2))
+    if not args.quick:
+        out = Path(args.out)
+        results = json.loads(out.read_text()) if out.exists() else {}
+        results["rover_pareto"] = section
+        from diffwheel import write_text
+
+        write_text(out, json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
