@@ -232,6 +232,11 @@ def test_missing_key_and_bad_flags_exit_2(tmp_path, capsys):
     assert "confidence" in capsys.readouterr().err
     assert main(["design", str(tmp_path / "none.toml")]) == 2
     assert "no such file" in capsys.readouterr().err
+    # --out is checked before any work.
+    (tmp_path / "report").mkdir()
+    (tmp_path / "report" / "other.txt").write_text("x")
+    assert main(["design", str(path), "--out", str(tmp_path / "report")]) == 2
+    assert "--out" in capsys.readouterr().err
 
 
 def test_rover_file_values():
