@@ -41,6 +41,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(HERE / "results.json"))
     parser.add_argument("--quick", action="store_true", help="a small NSGA-II run, for a smoke test")
+    parser.add_argument("--points", type=int, default=7, help="weights per side of the simplex (default 7)")
+    parser.add_argument("--starts", type=int, default=1, help="starts per weight (default 1)")
+    parser.add_argument("--outer", type=int, default=8, help="multiplier updates per weight (default 8)")
+    parser.add_argument("--inner", type=int, default=10, help="L-BFGS iterations per update (default 10)")
     args = parser.parse_args(argv)
     from diffwheel.optim import _mission as mission
     from pymoo.algorithms.moo.nsga2 import NSGA2
@@ -65,10 +69,10 @@ def main(argv=None) -> int:
             return objectives, base.sample_constraints(row, (jax.tree.map(lambda v: v[None], m), slope[None], None))[0]
         return jax.vmap(one)(x)
 
-    weights = optim.weight_grid(4)
-    optim.mission_front(spec, weights[:1], starts=2, max_outer=1)   # compile
+    weights = optim.weight_grid(args.points)
+    optim.mission_front(spec, weights[:1], starts=args.starts, max_outer=1)   # compile
     t = time.perf_counter()
-    front = optim.mission_front(spec, weights, starts=2, max_outer=12, inner_steps=20)
+    front = optim.mission_front(spec, weights, starts=args.starts, max_outer=args.outer, inner_steps=args.inner)
     gradient_seconds = time.perf_counter() - t
     gradient_evaluations = sum(p["evaluations"] for p in front)
     grad_points = np.array([[p["energy_per_metre"], p["wheel_mass"], -np.radians(p["max_slope_deg"])]
@@ -96,7 +100,9 @@ def main(argv=None) -> int:
     hv = HV(ref_point=reference)
     section = {
         "problem": "examples/lunar_rover.toml, nominal soil: min energy per metre, min wheel mass, max climbable slope",
-        "gradient": {"points": len(grad_points), "evaluations": gradient_evaluations, "seconds": gradient_seconds,
+        "gradient": {"weights": len(weights), "starts": args.starts, "updates": args.outer,
+                     "iterations_per_update": args.inner, "points": len(grad_points),
+                     "infeasible_weights": sum(p["status"] == "infeasible" for p in front), "evaluations": gradient_evaluations, "seconds": gradient_seconds,
                      "hypervolume": float(hv(grad_points / scale))},
         "nsga2": {"population": population, "generations": generations, "points": len(nsga_points),
                   "evaluations": nsga_evaluations, "seconds": nsga_seconds,

@@ -233,15 +233,22 @@ class MissionDesign:
 
 
 def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: int = 25, inner_steps: int = 30,
-           progress=None) -> MissionDesign:
+           progress=None, x0=None) -> MissionDesign:
     """Solve a `MissionProblem` by `optimise`'s multi-start augmented-Lagrangian L-BFGS.
 
-    **Arguments:** as `optimise` (`starts`, `seed`, `max_outer`, `inner_steps`, `progress`).
+    **Arguments:** as `optimise` (`starts`, `seed`, `max_outer`, `inner_steps`, `progress`);
+    `x0`: a design (`{variable: value}`) the first start begins at (a warm start: the
+    previous point of a front), instead of the box centre.
 
     **Returns:** a `MissionDesign`.
     """
     nvar = len(problem.variables)
-    z = jnp.asarray(initial_points(starts, seed, nvar))
+    z = initial_points(starts, seed, nvar)
+    if x0 is not None:
+        lo, hi = np.asarray(problem.lower), np.asarray(problem.upper)
+        x = np.array([x0[v] for v in problem.variables])
+        z[0] = np.arcsin(np.clip(2.0 * (x - lo) / (hi - lo) - 1.0, -1.0, 1.0))
+    z = jnp.asarray(z)
     f0, _ = _mission_goal(problem, 0.5 * (problem.lower + problem.upper))
     scale = jnp.maximum(jnp.abs(f0), 1e-12)
     m = len(problem.constraint_names())

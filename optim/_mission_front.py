@@ -3,7 +3,6 @@ of a mission design."""
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import numpy as np
@@ -20,19 +19,21 @@ _REPORT_SEED = 12345
 
 def weight_grid(points: int) -> np.ndarray:
     """Weights (w_E, w_m, w_α) on the simplex with `points` values per side (each row sums
-    to 1), the corners first."""
+    to 1), consecutive rows neighbours."""
     if points < 2:
         raise ParameterError(f"points must be an integer >= 2, got {points}")
     steps = np.linspace(0.0, 1.0, points)
-    rows = [(a, b, 1.0 - a - b) for a, b in itertools.product(steps, steps) if a + b <= 1.0 + 1e-12]
-    rows = np.clip(np.array(rows), 0.0, 1.0)
-    corners = [i for i, w in enumerate(rows) if np.isclose(w.max(), 1.0)]
-    order = corners + [i for i in range(len(rows)) if i not in corners]
-    return rows[order]
+    rows = []
+    for j, a in enumerate(steps):
+        bs = [b for b in steps if a + b <= 1.0 + 1e-12]
+        # A snake: each row of the simplex runs the other way, so that consecutive weights
+        # are neighbours (warm starts along the front).
+        rows += [(a, b, 1.0 - a - b) for b in (bs if j % 2 == 0 else bs[::-1])]
+    return np.clip(np.array(rows), 0.0, 1.0)
 
 
 def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confidence: float = 0.9, starts: int = 4,
-                  progress=None, **solver) -> list[dict]:
+                  progress=None, warm: bool = True, **solver) -> list[dict]:
     """The trade-off of energy per metre, wheel mass and climbable slope by a weighted-sum
     sweep: for each row of `weights`, minimise w_E E/E₀ + w_m m/m₀ − w_α α/α₀ under the
     mission's constraints (E₀, m₀, α₀: the box centre's values), one compiled solver for all.
@@ -41,6 +42,8 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
 
     - `spec`: the rover; `weights`: (k, 3) rows (`weight_grid`).
     - `samples`, `confidence`: as `MissionProblem`; `starts`, `solver`: as `design`.
+    - `warm`: start each weight's first start at the previous weight's design (the
+      front is continuous in the weights, so few iterations move it along).
 
     **Returns:** one dict a weight: the weights, the design, its nominal metrics, status.
     """
@@ -49,10 +52,12 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     centre.setdefault("grouser_height", 0.0)
     m0 = design_metrics(spec, base, centre)
     scales = (max(m0["energy_per_metre"], 1e-9), max(m0["wheel_mass"], 1e-9), max(np.radians(m0["max_slope_deg"]), 1e-3))
-    front = []
+    front, previous = [], None
     for w in np.atleast_2d(weights):
         problem = MissionProblem(spec, "weighted", samples=samples, confidence=confidence, weights=w, scales=scales)
-        result = design(problem, starts=starts, **solver)
+        result = design(problem, starts=starts, x0=previous if warm else None, **solver)
+        if result.status != "infeasible":
+            previous = result.design
         row = {"weights": [float(v) for v in w], **result.design, **design_metrics(spec, problem, result.design),
                "status": result.status, "converged": result.converged, "evaluations": result.evaluations}
         front.append(row)
