@@ -35,9 +35,9 @@ print(f"load per wheel on 20°: {float(spec.rover.load(np.radians(20.0))):.2f} N
 # %%
 nominal_spec = dataclasses.replace(spec, soil_keys=(), soil_covariance=None)
 nominal_problem = optim.MissionProblem(nominal_spec, "energy")
-nominal = optim.design(nominal_problem, starts=4)
+nominal = optim.design(nominal_problem, starts=2)
 robust_problem = optim.MissionProblem(spec, "energy", samples=16, confidence=0.9)
-robust = optim.design(robust_problem, starts=4)
+robust = optim.design(robust_problem, starts=2)
 for name, result in (("nominal", nominal), ("robust", robust)):
     d = result.design
     print(f"{name}: D = {d['diameter']:.3f} m, B = {d['width']:.3f} m, h_g = {d['grouser_height'] * 1e3:.1f} mm, "
@@ -46,10 +46,10 @@ for name, result in (("nominal", nominal), ("robust", robust)):
 # %% [markdown]
 # ## What robustness costs, and what it buys
 #
-# Both designs on 2000 fresh soil samples (a seed the design never saw), and on the nominal soil.
+# Both designs on 1000 fresh soil samples (a seed the design never saw), and on the nominal soil.
 
 # %%
-fresh = optim.soil_samples(spec, 2000, seed=7)
+fresh = optim.soil_samples(spec, 1000, seed=7)
 rows = {}
 for name, result, problem in (("nominal", nominal, nominal_problem), ("robust", robust, robust_problem)):
     metrics = mission.design_metrics(spec, problem, result.design)
