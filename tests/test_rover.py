@@ -60,7 +60,9 @@ def deterministic(tmp_path_factory):
 
 
 def _reference_soil(soil: dw.Soil) -> dict:
-    return {k: float(getattr(soil, k)) for k in ("n", "kc", "kphi", "c", "phi", "K", "c1", "c2", "gamma",
+    # A key the soil leaves out (None) stands for 0.
+    return {k: float(getattr(soil, k) if getattr(soil, k) is not None else 0.0)
+            for k in ("n", "kc", "kphi", "c", "phi", "K", "c1", "c2", "gamma",
                                                   "K_lateral", "n1", "kc_prime", "kphi_prime")}
 
 
