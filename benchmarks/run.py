@@ -60,6 +60,7 @@ from diffwheel import _batch  # noqa: E402
 from diffwheel._compile import jit  # noqa: E402
 from diffwheel._contact import contact, load_capacity  # noqa: E402
 from diffwheel._io import write_text  # noqa: E402
+from diffwheel._params import given  # noqa: E402
 from diffwheel._steering import Y_NODES  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -145,7 +146,7 @@ def gradient_ratio(count: int, soil, options, per_call: int = _batch.DEFAULT_CHU
     """
     points = random_points(count, seed=1)
     for key in _batch.SOIL_INPUTS:
-        points[key] = np.full(count, float(getattr(soil, key)))
+        points[key] = np.full(count, float(given(getattr(soil, key))))  # n1 too: every input
     for key in _batch.OPTION_INPUTS:
         points[key] = np.full(count, float(getattr(options, key)))
     calls = split(points, per_call)

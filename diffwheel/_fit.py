@@ -572,7 +572,7 @@ def _inputs(soil, settings):
     """(base soil, options, inputs with sources) from a preset, file or Soil and `settings`."""
     if isinstance(soil, Soil):
         base, options = build_inputs(settings, soil)
-        inputs = {k: {"value": float(SOIL_QUANTITIES[k].from_model(np.asarray(getattr(base, SOIL_QUANTITIES[k].name)))),
+        inputs = {k: {"value": float(SOIL_QUANTITIES[k].from_model(np.asarray(given(getattr(base, SOIL_QUANTITIES[k].name))))),
                       "source": "Soil"} for k in SOIL_KEYS}
         _, _, defaults = resolve_inputs(DEFAULT_SOIL, {k: v for k, v in (settings or {}).items() if k in OPTION_KEYS})
         inputs.update({k: defaults[k] for k in OPTION_KEYS})

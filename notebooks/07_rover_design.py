@@ -34,7 +34,8 @@ print(f"load per wheel on 20°: {float(spec.rover.load(np.radians(20.0))):.2f} N
 
 # %%
 nominal_spec = dataclasses.replace(spec, soil_keys=(), soil_covariance=None)
-nominal_problem = optim.MissionProblem(nominal_spec, "energy")
+# (Its one soil repeated 16 times: the robust problem's shapes, so one compiled solver serves both.)
+nominal_problem = optim.MissionProblem(nominal_spec, "energy").tiled(16, 0.9)
 nominal = optim.design(nominal_problem, starts=2)
 robust_problem = optim.MissionProblem(spec, "energy", samples=16, confidence=0.9)
 robust = optim.design(robust_problem, starts=2)

@@ -119,6 +119,14 @@ class MissionProblem(eqx.Module):
         self.epsilon = bool(min_slope_deg is not None or max_wheel_mass is not None) if epsilon is None else epsilon
         self.reach = jnp.zeros(())
 
+    def tiled(self, samples: int, confidence: float = DEFAULT_CONFIDENCE) -> "MissionProblem":
+        """This deterministic problem with its one soil repeated `samples` times: the same
+        problem (the mean and CVaR of equal values are that value) in the shapes of a
+        robust problem of `samples` soils, so that both run one compiled solver."""
+        soils = jax.tree.map(lambda v: jnp.repeat(v, samples, axis=0), self.soils)
+        return eqx.tree_at(lambda p: (p.soils, p.tail_weights), self,
+                           (soils, jnp.asarray(cvar_weights(samples, float(confidence)))))
+
     # --- the solver's interface -----------------------------------------------------------
     @property
     def lower(self):

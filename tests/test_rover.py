@@ -4,7 +4,6 @@ reference, the optimum against a refined grid, the chance constraint in fresh so
 import math
 from pathlib import Path
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -37,15 +36,6 @@ M, N, SLOPE = 135.0, 6, math.radians(12.0)
 SAMPLES, CONFIDENCE = 8, 0.8
 
 
-def _tiled(problem, samples=SAMPLES):
-    """The deterministic problem with its one soil repeated `samples` times: the same
-    problem (mean and CVaR of equal values are that value), with the robust problem's
-    shapes, so that both run one compiled solver."""
-    soils = jax.tree.map(lambda v: jnp.repeat(v, samples, axis=0), problem.soils)
-    return eqx.tree_at(lambda p: (p.soils, p.tail_weights), problem,
-                       (soils, jnp.asarray(optim.cvar_weights(samples, CONFIDENCE))))
-
-
 def _file(tmp_path, text, name="rover.toml"):
     path = tmp_path / name
     path.write_text(text)
@@ -55,7 +45,7 @@ def _file(tmp_path, text, name="rover.toml"):
 @pytest.fixture(scope="module")
 def deterministic(tmp_path_factory):
     spec = optim.load_rover(_file(tmp_path_factory.mktemp("rover"), ROVER))
-    problem = _tiled(optim.MissionProblem(spec, "energy"))
+    problem = optim.MissionProblem(spec, "energy").tiled(SAMPLES, CONFIDENCE)
     return spec, problem, optim.design(problem, starts=2, max_outer=15)
 
 
@@ -188,7 +178,8 @@ def test_chance_constraint_holds_in_fresh_soils(tmp_path):
     print(f"coverage of the robust design in 10^4 fresh soils: {robust_coverage:.4f}")
     assert robust_coverage >= confidence - 0.02
     # The nominal design (which the test can tell apart) fails the climb in about half the soils.
-    nominal = optim.design(_tiled(optim.MissionProblem(optim.load_rover(_file(tmp_path, rover, "nominal.toml")))),
+    nominal = optim.design(optim.MissionProblem(optim.load_rover(_file(tmp_path, rover, "nominal.toml"))).tiled(
+        SAMPLES, CONFIDENCE),
                            starts=2, max_outer=15)
     nominal_coverage = coverage(nominal.design)
     print(f"coverage of the nominal design: {nominal_coverage:.4f}")
