@@ -30,7 +30,7 @@ from diffwheel import Options, ParameterError, Soil, Wheel, jit
 
 from ._problem import MAX_ENTRY_ANGLE
 from ._rover import Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
-from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, _inner_solve, _update, initial_points
+from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, augmented_lagrangian, initial_points
 
 MISSION_OBJECTIVES = ("energy", "slope", "mass", "chi", "weighted")
 DEFAULT_SAMPLES = 64
@@ -259,33 +259,13 @@ def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: i
     z = jnp.asarray(z)
     f0, _ = _mission_goal(problem, 0.5 * (problem.lower + problem.upper))
     scale = jnp.maximum(jnp.abs(f0), 1e-12)
-    m = len(problem.constraint_names())
-    lam = jnp.zeros((starts, m))
-    mu = jnp.full((starts,), 10.0)
-    last = np.full(starts, np.inf)
-    steps = jnp.asarray(inner_steps)
-    iterations = np.zeros(starts, dtype=int)
-    done = np.zeros(starts, dtype=bool)
-    for outer in range(max_outer):
-        z = _inner_solve(z, lam, mu, problem, scale, steps)
-        iterations += np.where(done, 0, inner_steps)
-        lam, *diagnosis = _update(z, lam, mu, problem, scale)
-        x, f, g, kkt, at_lower, at_upper, _ = (np.asarray(a) for a in diagnosis)
-        violation = np.max(np.maximum(g, 0.0), axis=1)
-        mu = jnp.where(violation > 0.25 * last, jnp.minimum(mu * 10.0, 1e8), mu)
-        last = violation
-        done = (violation <= FEASIBILITY_TOLERANCE) & (kkt <= KKT_TOLERANCE)
-        if progress is not None:
-            ok = violation <= FEASIBILITY_TOLERANCE
-            best = f"{f[ok].max():.8g}" if ok.any() else "none feasible yet"
-            print(f"design: update {outer + 1:2d}: best feasible objective {best}, {done.sum()}/{starts} starts "
-                  "converged", file=progress, flush=True)
-        if done.all():
-            break
+    x, f, g, kkt, at_lower, at_upper, _, lam, done, iterations = augmented_lagrangian(
+        problem, z, scale, len(problem.constraint_names()), max_outer, inner_steps, progress, "design")
+    violation = np.max(np.maximum(g, 0.0), axis=1)
     feasible = violation <= FEASIBILITY_TOLERANCE
     k = int(np.argmax(np.where(feasible, f, -np.inf))) if feasible.any() else int(np.argmin(violation))
     names = problem.constraint_names()
-    active = [n for n, gk, lk in zip(names, g[k], np.asarray(lam)[k]) if gk > -1e-6 or lk > 0]
+    active = [n for n, gk, lk in zip(names, g[k], lam[k]) if gk > -1e-6 or lk > 0]
     for j, var in enumerate(problem.variables):
         active += [f"{var}_min"] * bool(at_lower[k, j]) + [f"{var}_max"] * bool(at_upper[k, j])
     d = {v: float(x[k, j]) for j, v in enumerate(problem.variables)}

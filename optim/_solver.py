@@ -199,6 +199,50 @@ def initial_points(starts: int, seed: int = 0, variables: int = len(DESIGN_VARIA
     return z
 
 
+def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, inner_steps: int, progress=None,
+                         name: str = "optimise", on_update=None):
+    """The multiplier loop of `optimise`, for any problem with its interface (`lower`,
+    `upper`, `goal`, ...): `inner_steps` of L-BFGS on the augmented Lagrangian for every
+    start (`_inner_solve`), then λ ← max(0, λ + μg) and μ ×10 where the violation did not
+    fall to a quarter (`_update`), until every start is feasible and stationary or
+    `max_outer` updates.
+
+    **Arguments:** `problem`; `z`, the starts' unconstrained points; `scale`, the
+    objective's unit; `constraints`, the length of g; `max_outer`, `inner_steps`;
+    `progress`, a text stream for one line per update headed `name`; `on_update(x)`,
+    called with every update's designs.
+
+    **Returns:** `(x, f, g, kkt, at_lower, at_upper, bound_multipliers, lam, done,
+    iterations)` per start, as NumPy arrays (`lam` too).
+    """
+    starts = z.shape[0]
+    lam = jnp.zeros((starts, constraints))
+    mu = jnp.full((starts,), 10.0)
+    last_violation = np.full(starts, np.inf)
+    steps = jnp.asarray(inner_steps)
+    iterations = np.zeros(starts, dtype=int)
+    done = np.zeros(starts, dtype=bool)
+    for outer in range(max_outer):
+        z = _inner_solve(z, lam, mu, problem, scale, steps)
+        iterations += np.where(done, 0, inner_steps)
+        lam, *diagnosis = _update(z, lam, mu, problem, scale)
+        x, f, g, kkt, at_lower, at_upper, bound_mult = (np.asarray(a) for a in diagnosis)
+        violation = np.max(np.maximum(g, 0.0), axis=1)
+        mu = jnp.where(violation > 0.25 * last_violation, jnp.minimum(mu * 10.0, 1e8), mu)
+        last_violation = violation
+        if on_update is not None:
+            on_update(x)
+        done = (violation <= FEASIBILITY_TOLERANCE) & (kkt <= KKT_TOLERANCE)
+        if progress is not None:
+            ok = violation <= FEASIBILITY_TOLERANCE
+            best = f"{f[ok].max():.8g}" if ok.any() else "none feasible yet"
+            print(f"{name}: update {outer + 1:2d}: best feasible objective {best}, "
+                  f"{done.sum()}/{starts} starts converged", file=progress, flush=True)
+        if done.all():
+            break
+    return x, f, g, kkt, at_lower, at_upper, bound_mult, np.asarray(lam), done, iterations
+
+
 def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer: int = 30,
              inner_steps: int = 30, progress=None, diagnose: bool = True) -> DesignResult:
     """Maximise `problem`'s objective over (D, B, slip) from several starts at once.
@@ -218,36 +262,15 @@ def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer:
     **Returns:** a `DesignResult`.
     """
     z = jnp.asarray(initial_points(starts, seed, len(problem.design_variables)))
-    scale = objective_scale(problem)
-    m = len(CONSTRAINTS)
-    lam = jnp.zeros((starts, m))
-    mu = jnp.full((starts,), 10.0)
-    last_violation = np.full(starts, np.inf)
     path = [np.asarray(to_design(z, problem.lower, problem.upper))]
-    steps = jnp.asarray(inner_steps)
-    iterations = np.zeros(starts, dtype=int)
-    done = np.zeros(starts, dtype=bool)
-    for outer in range(max_outer):
-        z = _inner_solve(z, lam, mu, problem, scale, steps)
-        iterations += np.where(done, 0, inner_steps)
-        lam, *diagnosis = _update(z, lam, mu, problem, scale)
-        x, f, g, kkt, at_lower, at_upper, bound_mult = (np.asarray(a) for a in diagnosis)
-        violation = np.max(np.maximum(g, 0.0), axis=1)
-        mu = jnp.where(violation > 0.25 * last_violation, jnp.minimum(mu * 10.0, 1e8), mu)
-        last_violation = violation
-        path.append(x)
-        done = (violation <= FEASIBILITY_TOLERANCE) & (kkt <= KKT_TOLERANCE)
-        if progress is not None:
-            ok = violation <= FEASIBILITY_TOLERANCE
-            best = f"{f[ok].max():.8g}" if ok.any() else "none feasible yet"
-            print(f"optimise: update {outer + 1:2d}: best feasible objective {best}, "
-                  f"{done.sum()}/{starts} starts converged", file=progress, flush=True)
-        if done.all():
-            break
+    x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done, iterations = augmented_lagrangian(
+        problem, z, objective_scale(problem), len(CONSTRAINTS), max_outer, inner_steps, progress, "optimise",
+        path.append)
+    violation = np.max(np.maximum(g, 0.0), axis=1)
     feasible = violation <= FEASIBILITY_TOLERANCE
     score = np.where(feasible, f, -np.inf)
     best = int(np.argmax(score)) if feasible.any() else int(np.argmin(violation))
-    result = _result(problem, best, x, f, g, kkt, at_lower, at_upper, bound_mult, np.asarray(lam), done,
+    result = _result(problem, best, x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done,
                      iterations, np.stack(path)[:, best], starts, int(feasible.sum()))
     if result.infeasible and diagnose:
         if progress is not None:
