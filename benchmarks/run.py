@@ -399,7 +399,7 @@ def startup_seconds(repeats: int = 3) -> dict:
         reproduce_warm = _wall(cli + ["reproduce", "--out", f"{out}/r", "--overwrite"], env)
     wheel, soil = dw.Wheel(0.3, 0.15), dw.soil_preset()
     dw.evaluate(wheel, soil, 49.0, 0.3, 0.4)
-    call = best_time(lambda: dw.evaluate(wheel, soil, 49.0, 0.3, 0.4))
+    call = best_time(lambda: dw.evaluate(wheel, soil, 49.0, 0.3, 0.4), repeat=50)  # a call is short: many
     return {"scipy_one_point_process": scipy, "evaluate_cold": cold, "evaluate_warm": warm,
             "optimise_warm": optimise_warm, "reproduce_warm": reproduce_warm, "evaluate_call_after_first": call,
             "ratios": {"evaluate_cold": cold / scipy, "evaluate_warm": warm / scipy,
@@ -498,6 +498,9 @@ def main(argv=None) -> int:
     results["targets"] = {k: {"target": TARGETS[k], "measured": v,
                               "met": v <= TARGETS[k] if k in _AT_MOST else v >= TARGETS[k]}
                           for k, v in measured.items()}
+    # Sections the other benchmark scripts wrote (sweep_ab.py, rover_pareto.py) stay.
+    previous = json.loads(out.read_text()) if out.exists() else {}
+    results = {**{k: v for k, v in previous.items() if k not in results}, **results}
     text = json.dumps(results, indent=2)
     write_text(out, text + "\n")
     print(text)
