@@ -24,24 +24,38 @@ import logging
 import os
 import signal
 
+import dask.config
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 
 from ._params import ParameterError
-from ._sweep import WorkerError
+from ._sweep import WorkerError, usable_cores
 
 # How long to wait for a scheduler given by address to answer.
 CONNECT_SECONDS = 30
 
 
 class _LocalWorker(WorkerPlugin):
-    """A worker of a local cluster ignores SIGINT: a Ctrl-C, which reaches every process
-    of the terminal's group, is the client's to handle (a worker would die of it with a
-    traceback, and its nanny would start another)."""
+    """A worker of a local cluster runs on a core of its own and ignores SIGINT.
+
+    Pinned before JAX starts, XLA sizes its thread pool to the one core: one thread
+    evaluates the model with a quarter less CPU time than XLA's threads on every core,
+    which two workers would share (docs/performance.md). A Ctrl-C, which reaches every
+    process of the terminal's group, is the client's to handle (a worker would die of it
+    with a traceback, and its nanny would start another).
+    """
 
     idempotent = True
 
+    def __init__(self, cores: list):
+        self.cores = cores
+
     def setup(self, worker) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the plugin runs in the worker's main thread
+        if hasattr(os, "sched_setaffinity") and isinstance(worker.name, int):
+            core = {self.cores[worker.name % len(self.cores)]}
+            for thread in os.listdir("/proc/self/task"):  # an affinity is a thread's own
+                with contextlib.suppress(OSError):
+                    os.sched_setaffinity(int(thread), core)
 
 
 def _worker_environment() -> dict:
@@ -79,12 +93,15 @@ def client(workers: int, scheduler=None):
             yield connected
         return
     # No dashboard; the scheduler's HTTP server (health, metrics) on a free port rather than
-    # 8787, which another cluster may hold.
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+    # 8787, which another cluster may hold. Dask's nannies start workers with glibc's
+    # MALLOC_TRIM_THRESHOLD_ set, which also fixes malloc's mmap threshold: XLA's buffers of
+    # every compiled call are then mapped and unmapped afresh, and a worker evaluates the
+    # model about a third slower (docs/performance.md). Local workers keep glibc's defaults.
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                       silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
             Client(cluster, set_as_default=False) as local:
-        local.register_plugin(_LocalWorker())
+        local.register_plugin(_LocalWorker(usable_cores()))
         yield local
 
 

@@ -97,6 +97,13 @@ def _left_out(x) -> bool:
     return x is None
 
 
+def _float64(v):
+    """`v` as float64: a JAX array (or tracer) stays one; anything else becomes a NumPy
+    array, which costs no dispatch to a device (a new process compiles each operation it
+    dispatches first)."""
+    return jnp.asarray(v, dtype=jnp.float64) if isinstance(v, jax.Array) else np.asarray(v, dtype=np.float64)
+
+
 def _f(*args, optional: bool = False, **kw):
     """A float64 field; positional arguments are its `quantity`. An `optional` field may
     be None (left out), which is not a pytree leaf: the model then leaves out its terms
@@ -104,10 +111,9 @@ def _f(*args, optional: bool = False, **kw):
     metadata = quantity(*args, **kw.pop("q", {}), **({"optional": True} if optional else {})) if args else {}
     if optional:
         def convert(v):
-            return None if v is None else jnp.asarray(v, dtype=jnp.float64)
+            return None if v is None else _float64(v)
     else:
-        def convert(v):
-            return jnp.asarray(v, dtype=jnp.float64)
+        convert = _float64
     return eqx.field(converter=convert, metadata=metadata, **kw)
 
 
@@ -172,7 +178,8 @@ class Soil(eqx.Module):
     @classmethod
     def from_degrees(cls, *, phi_deg, **kwargs) -> Soil:
         """Build a soil with the friction angle in degrees."""
-        return cls(phi=jnp.deg2rad(jnp.asarray(phi_deg, dtype=jnp.float64)), **kwargs)
+        phi_deg = _float64(phi_deg)
+        return cls(phi=jnp.deg2rad(phi_deg) if isinstance(phi_deg, jax.Array) else np.deg2rad(phi_deg), **kwargs)
 
     def sinkage_exponent(self, slip):
         """n(i) = n + n1·i, the sinkage exponent at slip i (Ding et al. 2011), used by every

@@ -187,8 +187,9 @@ def objective_scale(problem: DesignProblem):
     """|objective| at the box centre (1 with `reach`): the unit in which the merit
     function and the constraint multipliers are expressed."""
     f0, _ = evaluate_designs(problem, (0.5 * (problem.lower + problem.upper))[None])
-    # A reached constraint's g is already relative to its limit.
-    return jnp.where(problem.reach.any(), 1.0, jnp.maximum(jnp.abs(f0[0]), 1e-12))
+    # A reached constraint's g is already relative to its limit. On the host, in NumPy: an
+    # operation dispatched to JAX costs a new process a compilation.
+    return np.float64(1.0 if np.asarray(problem.reach).any() else max(abs(float(f0[0])), 1e-12))
 
 
 def initial_points(starts: int, seed: int = 0, variables: int = len(DESIGN_VARIABLES)) -> np.ndarray:
@@ -216,10 +217,10 @@ def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, in
     iterations)` per start, as NumPy arrays (`lam` too).
     """
     starts = z.shape[0]
-    lam = jnp.zeros((starts, constraints))
-    mu = jnp.full((starts,), 10.0)
+    lam = np.zeros((starts, constraints))
+    mu = np.full((starts,), 10.0)
     last_violation = np.full(starts, np.inf)
-    steps = jnp.asarray(inner_steps)
+    steps = np.asarray(inner_steps)
     iterations = np.zeros(starts, dtype=int)
     done = np.zeros(starts, dtype=bool)
     for outer in range(max_outer):
@@ -228,7 +229,7 @@ def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, in
         lam, *diagnosis = _update(z, lam, mu, problem, scale)
         x, f, g, kkt, at_lower, at_upper, bound_mult = (np.asarray(a) for a in diagnosis)
         violation = np.max(np.maximum(g, 0.0), axis=1)
-        mu = jnp.where(violation > 0.25 * last_violation, jnp.minimum(mu * 10.0, 1e8), mu)
+        mu = np.where(violation > 0.25 * last_violation, np.minimum(mu * 10.0, 1e8), mu)
         last_violation = violation
         if on_update is not None:
             on_update(x)
@@ -261,7 +262,7 @@ def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer:
 
     **Returns:** a `DesignResult`.
     """
-    z = jnp.asarray(initial_points(starts, seed, len(problem.design_variables)))
+    z = initial_points(starts, seed, len(problem.design_variables))
     path = [np.asarray(to_design(z, problem.lower, problem.upper))]
     x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done, iterations = augmented_lagrangian(
         problem, z, objective_scale(problem), len(CONSTRAINTS), max_outer, inner_steps, progress, "optimise",
@@ -348,7 +349,7 @@ def infeasibility_message(problem: DesignProblem, result: DesignResult, **solver
 
 def _result(problem, k, x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done, iterations, path, starts, n_feasible):
     names = problem.constraint_names()
-    perf = _performance_at(problem, jnp.asarray(x[k]))
+    perf = _performance_at(problem, x[k])
     active, multipliers = [], {}
     stated = [(name, gk, lk) for name, gk, lk in zip(CONSTRAINTS, g[k], lam[k]) if name in names]
     for name, gk, lk in stated:
