@@ -98,10 +98,10 @@ def _machine() -> str:
 
 
 def _directory() -> Path | None:
-    """The folder of stored traces, inside diffwheel's compilation cache; None where that
+    """The folder of stored executables, inside diffwheel's compilation cache; None where that
     cache is off or not usable (`_jax` has said so)."""
     cache = _jax.enabled_directory
-    return None if cache is None else Path(cache) / "traces"
+    return None if cache is None else Path(cache) / "executables"
 
 
 def storable(fun) -> bool:

@@ -74,7 +74,7 @@ def test_a_second_process_runs_the_stored_executable_and_answers_the_same_bits(s
 def test_a_damaged_stored_executable_is_one_warning_line_and_is_replaced(stored, tmp_path):
     cache, first, _ = stored
     shutil.copytree(cache, tmp_path, dirs_exist_ok=True)
-    traces = list((tmp_path / "traces").iterdir())
+    traces = list((tmp_path / "executables").iterdir())
     assert traces
     for entry in traces:
         entry.write_bytes(b"not an executable")
