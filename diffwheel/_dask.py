@@ -8,10 +8,9 @@ a worker that dies to the others (a nanny restarts it), and a task run twice wri
 same bits twice.
 
 A local cluster has one single-threaded worker process per usable core, with one JAX
-device each. They are not pinned to cores: pinned (and niced, as the worker pool before
-Dask had them), they ran a 10^7-point sweep slower than unpinned on a shared machine
-(docs/performance.md). Ctrl-C reaches the whole process group; the workers leave it to
-the client, which stops them and leaves a resumable store.
+device each, each pinned to its own core before JAX starts (`_LocalWorker`). Ctrl-C
+reaches the whole process group; the workers leave it to the client, which stops them
+and leaves a resumable store.
 
 This module is imported only when a sweep runs on a cluster: `distributed` takes a
 noticeable fraction of a second to import, and small sweeps stay in-process.
