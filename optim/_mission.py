@@ -30,13 +30,15 @@ from diffwheel import Options, ParameterError, Soil, Wheel, jit
 
 from ._problem import MAX_ENTRY_ANGLE
 from ._rover import Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
-from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, augmented_lagrangian, initial_points
+from ._solver import FEASIBILITY_TOLERANCE, INITIAL_PENALTY, KKT_TOLERANCE, augmented_lagrangian, initial_points
 
 MISSION_OBJECTIVES = ("energy", "slope", "mass", "chi", "weighted")
 DEFAULT_SAMPLES = 64
 DEFAULT_CONFIDENCE = 0.9
 # Per-slope constraints, in this order for each required slope.
 MISSION_CONSTRAINTS = ("drawbar_pull_margin", "max_torque", "entry_angle")
+# A warm start's sin(z) at most this far out: 1 % of the box from a bound.
+_WARM_INSIDE = 0.98
 
 
 def cvar_weights(samples: int, confidence: float) -> np.ndarray:
@@ -222,8 +224,10 @@ class MissionDesign:
     - `objective`: the mean objective over the samples (as maximised).
     - `constraints`: `{name: CVaR of g}`; `active_constraints`: those at 0 and the bounds reached.
     - `converged`, `status`, `message`, `kkt_residual`, `iterations`, `starts`, `feasible_starts`.
-    - `evaluations`: the starts times the L-BFGS iterations run (each a value and gradient of
-      the objective over every soil sample), a count of the solver's work.
+    - `evaluations`: model evaluations over all starts, each a value and gradient of the
+      objective and constraints over every soil sample (`MultiplierLoop.evaluations`; the
+      objective's unit at the box centre counts one).
+    - `multipliers`, `penalty`: the returned start's λ and μ, for a warm start (`design(warm=...)`).
     """
 
     design: dict
@@ -238,33 +242,44 @@ class MissionDesign:
     starts: int
     feasible_starts: int
     evaluations: int
+    multipliers: np.ndarray
+    penalty: float
 
 
 def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: int = 25, inner_steps: int = 30,
-           progress=None, x0=None) -> MissionDesign:
+           progress=None, warm: MissionDesign | None = None) -> MissionDesign:
     """Solve a `MissionProblem` by `optimise`'s multi-start augmented-Lagrangian L-BFGS.
 
     **Arguments:** as `optimise` (`starts`, `seed`, `max_outer`, `inner_steps`, `progress`);
-    `x0`: a design (`{variable: value}`) the first start begins at (a warm start: the
-    previous point of a front), instead of the box centre.
+    `warm`: a neighbouring problem's result (the previous point of a front), whose design,
+    multipliers and penalty the first start begins at, instead of the box centre, λ = 0.
 
     **Returns:** a `MissionDesign`.
     """
-    nvar = len(problem.variables)
+    nvar, names = len(problem.variables), problem.constraint_names()
     z = initial_points(starts, seed, nvar)
-    if x0 is not None:
+    lam0, mu0 = np.zeros((starts, len(names))), np.full(starts, INITIAL_PENALTY)
+    if warm is not None:
         lo, hi = np.asarray(problem.lower), np.asarray(problem.upper)
-        x = np.array([x0[v] for v in problem.variables])
-        z[0] = np.arcsin(np.clip(2.0 * (x - lo) / (hi - lo) - 1.0, -1.0, 1.0))
+        x = np.array([warm.design[v] for v in problem.variables])
+        # Just inside the box: at a bound dx/dz = 0, and the start could not leave it.
+        z[0] = np.arcsin(np.clip(2.0 * (x - lo) / (hi - lo) - 1.0, -_WARM_INSIDE, _WARM_INSIDE))
+        lam0[0] = warm.multipliers
     z = jnp.asarray(z)
-    f0, _ = _mission_goal(problem, 0.5 * (problem.lower + problem.upper))
-    scale = jnp.maximum(jnp.abs(f0), 1e-12)
-    x, f, g, kkt, at_lower, at_upper, _, lam, done, iterations = augmented_lagrangian(
-        problem, z, scale, len(problem.constraint_names()), max_outer, inner_steps, progress, "design")
+    if problem.objective == "weighted":
+        # Each term is already relative to its box-centre value: the weights are the unit
+        # (the weighted sum itself may vanish at the centre).
+        scale, unit_evaluations = jnp.maximum(jnp.sum(jnp.abs(problem.weights)), 1e-12), 0
+    else:
+        f0, _ = _mission_goal(problem, 0.5 * (problem.lower + problem.upper))
+        scale, unit_evaluations = jnp.maximum(jnp.abs(f0), 1e-12), 1
+    loop = augmented_lagrangian(problem, z, scale, len(names), max_outer, inner_steps, progress, "design",
+                                lam0=lam0, mu0=mu0)
+    x, f, g, kkt, at_lower, at_upper, lam, done = (loop.x, loop.f, loop.g, loop.kkt, loop.at_lower, loop.at_upper,
+                                                   loop.multipliers, loop.done)
     violation = np.max(np.maximum(g, 0.0), axis=1)
     feasible = violation <= FEASIBILITY_TOLERANCE
     k = int(np.argmax(np.where(feasible, f, -np.inf))) if feasible.any() else int(np.argmin(violation))
-    names = problem.constraint_names()
     active = [n for n, gk, lk in zip(names, g[k], lam[k]) if gk > -1e-6 or lk > 0]
     for j, var in enumerate(problem.variables):
         active += [f"{var}_min"] * bool(at_lower[k, j]) + [f"{var}_max"] * bool(at_upper[k, j])
@@ -281,8 +296,9 @@ def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: i
         message = ""
     return MissionDesign(design=d, objective=float(f[k]), constraints=dict(zip(names, map(float, g[k]))),
                          active_constraints=active, converged=bool(done[k]), status=status, message=message,
-                         kkt_residual=float(kkt[k]), iterations=int(iterations[k]), starts=starts,
-                         feasible_starts=int(feasible.sum()), evaluations=int(iterations.sum()))
+                         kkt_residual=float(kkt[k]), iterations=int(loop.iterations[k]), starts=starts,
+                         feasible_starts=int(feasible.sum()), evaluations=int(loop.evaluations.sum()) + unit_evaluations,
+                         multipliers=lam[k], penalty=float(loop.penalty[k]))
 
 
 @jit

@@ -42,8 +42,8 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
 
     - `spec`: the rover; `weights`: (k, 3) rows (`weight_grid`).
     - `samples`, `confidence`: as `MissionProblem`; `starts`, `solver`: as `design`.
-    - `warm`: start each weight's first start at the previous weight's design (the
-      front is continuous in the weights, so few iterations move it along).
+    - `warm`: start each weight's first start at the previous weight's design, multipliers
+      and penalty (the front is continuous in the weights, so few iterations move it along).
 
     **Returns:** one dict a weight: the weights, the design, its nominal metrics, status.
     """
@@ -55,9 +55,9 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     front, previous = [], None
     for w in np.atleast_2d(weights):
         problem = MissionProblem(spec, "weighted", samples=samples, confidence=confidence, weights=w, scales=scales)
-        result = design(problem, starts=starts, x0=previous if warm else None, **solver)
+        result = design(problem, starts=starts, warm=previous if warm else None, **solver)
         if result.status != "infeasible":
-            previous = result.design
+            previous = result
         row = {"weights": [float(v) for v in w], **result.design, **design_metrics(spec, problem, result.design),
                "status": result.status, "converged": result.converged, "evaluations": result.evaluations}
         front.append(row)

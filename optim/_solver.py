@@ -40,6 +40,8 @@ from ._problem import CONSTRAINTS, DESIGN_VARIABLES, MAX_ENTRY_ANGLE, DesignProb
 
 FEASIBILITY_TOLERANCE = 1e-7
 KKT_TOLERANCE = 1e-6
+# Of the merit's gradient in z, where L-BFGS stops: below what the KKT test resolves.
+INNER_TOLERANCE = 1e-9
 _BOUND_TOLERANCE = 1e-7
 
 
@@ -82,39 +84,51 @@ def _merit(z, multipliers, penalty, problem, scale):
 
 @jit
 def _inner_solve(z, multipliers, penalty, problem, scale, steps):
-    """L-BFGS on the augmented Lagrangian for every start; `steps` iterations each."""
+    """L-BFGS on the augmented Lagrangian for every start: at most `steps` iterations
+    each, fewer once the merit's gradient in z is below `INNER_TOLERANCE` (further
+    iterations would only spend line-search trials on rounding noise).
+
+    **Returns:** the starts' z, their L-BFGS iterations and their model evaluations: the
+    first value and gradient, then every trial of the line searches (each a value and
+    gradient).
+    """
     def one(z, lam, mu):
         fun = lambda z: _merit(z, lam, mu, problem, scale)  # noqa: E731
         solver = optax.lbfgs()
-        value_and_grad = optax.value_and_grad_from_state(fun)
 
-        def body(_, carry):
-            z, state = carry
-            value, grad = value_and_grad(z, state=state)
+        def going(carry):
+            i, _, _, _, grad, _ = carry
+            return (i < steps) & (jnp.max(jnp.abs(grad)) > INNER_TOLERANCE)
+
+        def body(carry):
+            i, z, state, value, grad, count = carry
             updates, state = solver.update(grad, state, z, value=value, grad=grad, value_fn=fun)
-            return optax.apply_updates(z, updates), state
+            # The line search leaves the value and gradient at its accepted point in the state.
+            value, grad = optax.tree_utils.tree_get(state, "value"), optax.tree_utils.tree_get(state, "grad")
+            count = count + optax.tree_utils.tree_get(state, "num_linesearch_steps")
+            return i + 1, optax.apply_updates(z, updates), state, value, grad, count
 
-        z, _ = jax.lax.fori_loop(0, steps, body, (z, solver.init(z)))
-        return z
+        value, grad = jax.value_and_grad(fun)(z)
+        i, z, *_, count = jax.lax.while_loop(going, body, (jnp.asarray(0), z, solver.init(z), value, grad,
+                                                           jnp.asarray(1)))
+        return z, i, count
     return jax.vmap(one)(z, multipliers, penalty)
 
 
 @jit
 def _update(z, multipliers, penalty, problem, scale):
     """Multiplier update λ ← max(0, λ + μg), and each start's design, objective,
-    constraints and projected KKT residual at the updated multipliers."""
+    constraints and projected KKT residual at the updated multipliers: one value and
+    gradient of the model a start (the Lagrangian's gradient by one vector–Jacobian
+    product at the updated λ)."""
     lower, upper = problem.lower, problem.upper
 
     def one(z, lam, mu):
         x = to_design(z, lower, upper)
-        f, g, _ = evaluate_design(problem, x)
+        (f, g), pullback = jax.vjp(lambda x: evaluate_design(problem, x)[:2], x)
         lam = jnp.maximum(0.0, lam + mu * g)
-
-        def lagrangian(x):
-            f, g, _ = evaluate_design(problem, x)
-            return -f / scale + jnp.dot(lam, g)
-
-        grad = jax.grad(lagrangian)(x) * (upper - lower)
+        # ∇x(−f/scale + λ·g), scaled by the box.
+        grad = pullback((-1.0 / scale, lam))[0] * (upper - lower)
         at_lower = x <= lower + _BOUND_TOLERANCE * (upper - lower)
         at_upper = x >= upper - _BOUND_TOLERANCE * (upper - lower)
         # At a bound the gradient may point out of the box; its size is the bound's multiplier.
@@ -199,8 +213,37 @@ def initial_points(starts: int, seed: int = 0, variables: int = len(DESIGN_VARIA
     return z
 
 
+@dataclasses.dataclass
+class MultiplierLoop:
+    """What `augmented_lagrangian` leaves of each start (NumPy arrays, a leading start axis).
+
+    **Fields:** `x` designs; `f` objectives; `g` constraints; `kkt` projected KKT
+    residuals; `at_lower`, `at_upper` bounds reached; `bound_multipliers`; `multipliers`
+    λ and `penalty` μ at the last update (a warm start's `lam0`, `mu0`); `done`
+    (feasible and stationary); `iterations` (L-BFGS iterations); `evaluations` (model
+    evaluations: each value and gradient of the objective and constraints counts one,
+    line-search trials and multiplier updates included).
+    """
+
+    x: np.ndarray
+    f: np.ndarray
+    g: np.ndarray
+    kkt: np.ndarray
+    at_lower: np.ndarray
+    at_upper: np.ndarray
+    bound_multipliers: np.ndarray
+    multipliers: np.ndarray
+    penalty: np.ndarray
+    done: np.ndarray
+    iterations: np.ndarray
+    evaluations: np.ndarray
+
+
+INITIAL_PENALTY = 10.0
+
+
 def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, inner_steps: int, progress=None,
-                         name: str = "optimise", on_update=None):
+                         name: str = "optimise", on_update=None, lam0=None, mu0=None) -> MultiplierLoop:
     """The multiplier loop of `optimise`, for any problem with its interface (`lower`,
     `upper`, `goal`, ...): `inner_steps` of L-BFGS on the augmented Lagrangian for every
     start (`_inner_solve`), then λ ← max(0, λ + μg) and μ ×10 where the violation did not
@@ -210,21 +253,25 @@ def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, in
     **Arguments:** `problem`; `z`, the starts' unconstrained points; `scale`, the
     objective's unit; `constraints`, the length of g; `max_outer`, `inner_steps`;
     `progress`, a text stream for one line per update headed `name`; `on_update(x)`,
-    called with every update's designs.
+    called with every update's designs; `lam0`, `mu0`: the starts' initial multipliers
+    (starts, constraints) and penalties (starts,), e.g. a neighbouring problem's (a warm
+    start); None: 0 and `INITIAL_PENALTY`.
 
-    **Returns:** `(x, f, g, kkt, at_lower, at_upper, bound_multipliers, lam, done,
-    iterations)` per start, as NumPy arrays (`lam` too).
+    **Returns:** a `MultiplierLoop`.
     """
     starts = z.shape[0]
-    lam = jnp.zeros((starts, constraints))
-    mu = jnp.full((starts,), 10.0)
+    lam = jnp.zeros((starts, constraints)) if lam0 is None else jnp.asarray(lam0, jnp.float64)
+    mu = jnp.full((starts,), INITIAL_PENALTY) if mu0 is None else jnp.asarray(mu0, jnp.float64)
     last_violation = np.full(starts, np.inf)
     steps = jnp.asarray(inner_steps)
     iterations = np.zeros(starts, dtype=int)
+    evaluations = np.zeros(starts, dtype=int)
     done = np.zeros(starts, dtype=bool)
     for outer in range(max_outer):
-        z = _inner_solve(z, lam, mu, problem, scale, steps)
-        iterations += np.where(done, 0, inner_steps)
+        z, its, count = _inner_solve(z, lam, mu, problem, scale, steps)
+        iterations += np.where(done, 0, np.asarray(its))
+        # Every start runs until all are done: a done start's further evaluations count too.
+        evaluations += np.asarray(count) + 1   # + the update's value and gradient
         lam, *diagnosis = _update(z, lam, mu, problem, scale)
         x, f, g, kkt, at_lower, at_upper, bound_mult = (np.asarray(a) for a in diagnosis)
         violation = np.max(np.maximum(g, 0.0), axis=1)
@@ -240,7 +287,8 @@ def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, in
                   f"{done.sum()}/{starts} starts converged", file=progress, flush=True)
         if done.all():
             break
-    return x, f, g, kkt, at_lower, at_upper, bound_mult, np.asarray(lam), done, iterations
+    return MultiplierLoop(x, f, g, kkt, at_lower, at_upper, bound_mult, np.asarray(lam), np.asarray(mu), done,
+                          iterations, evaluations)
 
 
 def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer: int = 30,
@@ -263,9 +311,11 @@ def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer:
     """
     z = jnp.asarray(initial_points(starts, seed, len(problem.design_variables)))
     path = [np.asarray(to_design(z, problem.lower, problem.upper))]
-    x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done, iterations = augmented_lagrangian(
-        problem, z, objective_scale(problem), len(CONSTRAINTS), max_outer, inner_steps, progress, "optimise",
-        path.append)
+    loop = augmented_lagrangian(problem, z, objective_scale(problem), len(CONSTRAINTS), max_outer, inner_steps,
+                                progress, "optimise", path.append)
+    x, f, g, kkt, at_lower, at_upper, bound_mult, lam, done, iterations = (
+        loop.x, loop.f, loop.g, loop.kkt, loop.at_lower, loop.at_upper, loop.bound_multipliers, loop.multipliers,
+        loop.done, loop.iterations)
     violation = np.max(np.maximum(g, 0.0), axis=1)
     feasible = violation <= FEASIBILITY_TOLERANCE
     score = np.where(feasible, f, -np.inf)
