@@ -47,6 +47,7 @@ def main(argv=None) -> int:
     parser.add_argument("--starts", type=int, default=1, help="starts per weight (default 1)")
     parser.add_argument("--outer", type=int, default=8, help="multiplier updates per weight (default 8)")
     parser.add_argument("--inner", type=int, default=10, help="L-BFGS iterations per update (default 10)")
+    parser.add_argument("--mass-levels", type=int, default=16, help="ε-constraint designs (default 16)")
     parser.add_argument("--seeds", type=int, default=3, help="NSGA-II seeds (default 3; the worst is compared)")
     args = parser.parse_args(argv)
     from diffwheel.optim import _mission as mission
@@ -75,7 +76,8 @@ def main(argv=None) -> int:
     weights = optim.weight_grid(args.points)
     optim.mission_front(spec, weights[:1], starts=args.starts, max_outer=1)   # compile
     t = time.perf_counter()
-    front = optim.mission_front(spec, weights, starts=args.starts, max_outer=args.outer, inner_steps=args.inner)
+    front = optim.mission_front(spec, weights, starts=args.starts, max_outer=args.outer, inner_steps=args.inner,
+                                mass_levels=args.mass_levels)
     gradient_seconds = time.perf_counter() - t
     gradient_evaluations = 1 + sum(p["evaluations"] for p in front)   # 1: the scales at the box centre
     grad_points = np.array([[p["energy_per_metre"], p["wheel_mass"], -np.radians(p["max_slope_deg"])]

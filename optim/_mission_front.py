@@ -33,19 +33,29 @@ def weight_grid(points: int) -> np.ndarray:
 
 
 def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confidence: float = 0.9, starts: int = 4,
-                  progress=None, warm: bool = True, **solver) -> list[dict]:
-    """The trade-off of energy per metre, wheel mass and climbable slope by a weighted-sum
-    sweep: for each row of `weights`, minimise w_E E/E₀ + w_m m/m₀ − w_α α/α₀ under the
-    mission's constraints (E₀, m₀, α₀: the box centre's values), one compiled solver for all.
+                  progress=None, warm: bool = True, mass_levels: int = 0, **solver) -> list[dict]:
+    """The trade-off of energy per metre, wheel mass and climbable slope: a weighted-sum
+    sweep, then an ε-constraint sweep where weighted sums cannot reach.
+
+    For each row of `weights`, minimise w_E E/E₀ + w_m m/m₀ − w_α α/α₀ under the mission's
+    constraints (E₀, m₀, α₀: the box centre's values). A weighted sum finds only the convex
+    hull's part of the front; the energy–mass trade between a light and a heavy wheel is
+    not convex, so then, for `mass_levels` wheel-mass limits evenly between the weighted
+    front's lightest and heaviest designs, minimise E under the limit (an ε-constraint),
+    from the heavy end towards the light, each warm-started from the previous. One
+    compiled solver for all.
 
     **Arguments:**
 
     - `spec`: the rover; `weights`: (k, 3) rows (`weight_grid`).
     - `samples`, `confidence`: as `MissionProblem`; `starts`, `solver`: as `design`.
-    - `warm`: start each weight's first start at the previous weight's design, multipliers
-      and penalty (the front is continuous in the weights, so few iterations move it along).
+    - `warm`: start each problem's first start at the previous one's design and
+      multipliers (the front is continuous in the weights and limits, so few iterations
+      move it along).
+    - `mass_levels`: how many ε-constraint designs (0: the weighted sums only).
 
-    **Returns:** one dict a weight: the weights, the design, its nominal metrics, status.
+    **Returns:** one dict a problem: the weights, the wheel-mass limit (None for a weighted
+    sum), the design, its nominal metrics, status, model evaluations.
     """
     base = MissionProblem(spec, "weighted", samples=samples, confidence=confidence)
     centre = {v: float(0.5 * (lo + hi)) for v, lo, hi in zip(base.variables, base.lower, base.upper)}
@@ -53,18 +63,33 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     m0 = design_metrics(spec, base, centre)
     scales = (max(m0["energy_per_metre"], 1e-9), max(m0["wheel_mass"], 1e-9), max(np.radians(m0["max_slope_deg"]), 1e-3))
     front, previous = [], None
-    for w in np.atleast_2d(weights):
-        problem = MissionProblem(spec, "weighted", samples=samples, confidence=confidence, weights=w, scales=scales)
+
+    def solve(w, max_wheel_mass=None):
+        nonlocal previous
+        # Every problem has the ε-constraints (absent ones inactive): one compiled solver.
+        problem = MissionProblem(spec, "weighted", samples=samples, confidence=confidence, weights=w, scales=scales,
+                                 max_wheel_mass=max_wheel_mass, epsilon=True)
         result = design(problem, starts=starts, warm=previous if warm else None, **solver)
         if result.status != "infeasible":
             previous = result
-        row = {"weights": [float(v) for v in w], **result.design, **design_metrics(spec, problem, result.design),
-               "status": result.status, "converged": result.converged, "evaluations": result.evaluations}
+        row = {"weights": [float(v) for v in w], "max_wheel_mass": max_wheel_mass, **result.design,
+               **design_metrics(spec, problem, result.design), "status": result.status,
+               "converged": result.converged, "evaluations": result.evaluations}
         front.append(row)
         if progress is not None:
-            print(f"design: weights {w.round(3).tolist()}: E = {row['energy_per_metre']:.4g} J/m, wheel mass "
-                  f"{row['wheel_mass']:.4g} kg, slope {row['max_slope_deg']:.4g} deg ({result.status})",
+            limit = "" if max_wheel_mass is None else f", wheel mass <= {max_wheel_mass:.4g} kg"
+            print(f"design: weights {np.round(w, 3).tolist()}{limit}: E = {row['energy_per_metre']:.4g} J/m, wheel "
+                  f"mass {row['wheel_mass']:.4g} kg, slope {row['max_slope_deg']:.4g} deg ({result.status})",
                   file=progress, flush=True)
+        return result
+
+    results = [solve(w) for w in np.atleast_2d(weights)]
+    found = [(row, r) for row, r in zip(front, results) if r.status != "infeasible"]
+    if mass_levels and found:
+        masses = [row["wheel_mass"] for row, _ in found]
+        previous = min(found, key=lambda pair: pair[0]["energy_per_metre"])[1]
+        for level in np.linspace(min(masses), max(masses), mass_levels + 2)[1:-1][::-1]:
+            solve((1.0, 0.0, 0.0), float(level))
     return front
 
 
