@@ -5,20 +5,22 @@
 The problem is `examples/lunar_rover.toml` on its nominal soil (D, B, slip, grouser height;
 every required slope climbed, the torque limit and the entry angle): minimise the energy per
 metre and the wheel mass, maximise the climbable slope. The gradient front is
-`optim.mission_front` (weighted sums over a simplex grid, augmented-Lagrangian L-BFGS);
-NSGA-II is pymoo's (a benchmark-only dependency: `pip install diffwheel[bench]`), with the
-constraints as pymoo inequality constraints, its population evaluated by the same vmapped
-JAX metrics. Both fronts are scored by pymoo's hypervolume in the objectives
-(E/E₀, m/m₀, −α/α₀) of the box centre's values, from one reference point (the nadir of the
-union of both fronts, plus 10 %).
+`optim.mission_front` (weighted sums over a simplex grid, then an ε-constraint sweep of
+wheel-mass limits; augmented-Lagrangian L-BFGS, one start a problem, each warm-started from
+the previous); NSGA-II is pymoo's (a benchmark-only dependency: `pip install
+diffwheel[bench]`), with the constraints as pymoo inequality constraints, its population
+evaluated by the same vmapped JAX metrics. Each side is scored on its final set (the
+gradient front's feasible designs; NSGA-II's feasible final population) by pymoo's
+hypervolume in the objectives (E, m, −α) divided by the first gradient design's, from one
+reference point (the nadir of the union of all fronts, plus 10 %).
 
 Model evaluations (a value and gradient of the metrics counts as one evaluation, as a
 value alone does): NSGA-II's are its population times its generations; the gradient
 front's are every value and gradient its solver asked for, counted inside the compiled
 L-BFGS loop (`MissionDesign.evaluations`: each start's first one, every line-search trial,
-one per multiplier update), summed over weights, plus the one at the box centre that
-gives the objectives' scales. NSGA-II runs with several seeds (`--seeds`); the worst
-hypervolume is the one compared. The section
+one per multiplier update), summed over the problems, plus the one at the box centre that
+gives the objectives' scales. NSGA-II runs with several seeds (`--seeds`); the gradient
+front is compared with the best of them (the case least favourable to the gradients). The section
 `rover_pareto` of the results file (benchmarks/results.json) is replaced.
 """
 
@@ -43,12 +45,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(HERE / "results.json"))
     parser.add_argument("--quick", action="store_true", help="a small NSGA-II run, for a smoke test")
-    parser.add_argument("--points", type=int, default=7, help="weights per side of the simplex (default 7)")
+    parser.add_argument("--points", type=int, default=5, help="weights per side of the simplex (default 5)")
     parser.add_argument("--starts", type=int, default=1, help="starts per weight (default 1)")
-    parser.add_argument("--outer", type=int, default=8, help="multiplier updates per weight (default 8)")
+    parser.add_argument("--outer", type=int, default=10, help="multiplier updates per problem (default 10)")
     parser.add_argument("--inner", type=int, default=10, help="L-BFGS iterations per update (default 10)")
-    parser.add_argument("--mass-levels", type=int, default=16, help="ε-constraint designs (default 16)")
-    parser.add_argument("--seeds", type=int, default=3, help="NSGA-II seeds (default 3; the worst is compared)")
+    parser.add_argument("--mass-levels", type=int, default=22, help="ε-constraint designs (default 22)")
+    parser.add_argument("--seeds", type=int, default=3, help="NSGA-II seeds (default 3; the best is compared)")
     args = parser.parse_args(argv)
     from diffwheel.optim import _mission as mission
     from pymoo.algorithms.moo.nsga2 import NSGA2
@@ -104,18 +106,18 @@ def main(argv=None) -> int:
     hv = HV(ref_point=reference)
     nsga = [{"seed": seed, "points": len(points), "evaluations": n, "seconds": seconds,
              "hypervolume": float(hv(points / scale))} for seed, (points, n, seconds) in enumerate(runs, 1)]
-    worst = min(nsga, key=lambda r: r["hypervolume"])
+    best = max(nsga, key=lambda r: r["hypervolume"])
     section = {
         "problem": "examples/lunar_rover.toml, nominal soil: min energy per metre, min wheel mass, max climbable slope",
-        "gradient": {"weights": len(weights), "starts": args.starts, "updates": args.outer,
-                     "iterations_per_update": args.inner, "points": len(grad_points),
-                     "infeasible_weights": sum(p["status"] == "infeasible" for p in front),
+        "gradient": {"weights": len(weights), "mass_levels": args.mass_levels, "starts": args.starts,
+                     "updates": args.outer, "iterations_per_update": args.inner, "points": len(grad_points),
+                     "infeasible_problems": sum(p["status"] == "infeasible" for p in front),
                      "evaluations": gradient_evaluations, "seconds": gradient_seconds,
                      "hypervolume": float(hv(grad_points / scale))},
         "nsga2": {"population": population, "generations": generations, "seeds": nsga,
-                  "evaluations": worst["evaluations"], "hypervolume": worst["hypervolume"]},
+                  "evaluations": best["evaluations"], "hypervolume": best["hypervolume"]},
     }
-    section["evaluation_ratio"] = worst["evaluations"] / max(gradient_evaluations, 1)
+    section["evaluation_ratio"] = best["evaluations"] / max(gradient_evaluations, 1)
     section["hypervolume_ratio"] = section["gradient"]["hypervolume"] / max(section["nsga2"]["hypervolume"], 1e-300)
     print(json.dumps(section, indent=2))
     if not args.quick:
