@@ -505,6 +505,8 @@ def cmd_design(args) -> int:
         check_output(args.out, "--out", kind="folder", overwrite=args.overwrite)
     if not 1 <= args.starts <= 1024:
         raise ParameterError(f"starts must be an integer in [1, 1024], got {args.starts}")
+    if not 0 <= args.mass_levels <= 1000:
+        raise ParameterError(f"mass-levels must be an integer in [0, 1000], got {args.mass_levels}")
     spec = load_rover(args.rover)
     problem = mission.MissionProblem(spec, args.objective, samples=args.samples, confidence=args.confidence)
     result = mission.design(problem, starts=args.starts, progress=sys.stderr)
@@ -528,7 +530,7 @@ def cmd_design(args) -> int:
     if args.pareto:
         front = front_.mission_front(spec, front_.weight_grid(args.points), samples=args.samples if spec.uncertain
                                      else 1, confidence=args.confidence, starts=max(2, args.starts // 2),
-                                     progress=sys.stderr)
+                                     mass_levels=args.mass_levels, progress=sys.stderr)
         summary["front"] = front
     if args.out:
         front_.write_report(args.out, spec, problem, summary, samples, front)
@@ -697,8 +699,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="soil samples of the sample-average approximation (default 64; ignored without uncertainty)")
     p.add_argument("--starts", type=int, default=8, help="starts run together (default 8)")
     p.add_argument("--pareto", action="store_true",
-                   help="also the front of energy per metre, wheel mass and climbable slope (weighted sums)")
+                   help="also the front of energy per metre, wheel mass and climbable slope (weighted sums, then "
+                        "minimum energy under wheel-mass limits)")
     p.add_argument("--points", type=int, default=4, help="weights per side of the --pareto simplex (default 4)")
+    p.add_argument("--mass-levels", type=int, default=6,
+                   help="wheel-mass limits of the --pareto ε-constraint sweep (default 6; 0: weighted sums only)")
     p.add_argument("--out", metavar="DIR", help="write REPORT.md and figures into DIR")
     p.add_argument("--json", action="store_true", help="print the design as one JSON object")
     add_overwrite_argument(p)
