@@ -238,3 +238,30 @@ def test_rover_file_values():
     assert np.degrees(np.asarray(spec.rover.slope)).tolist() == pytest.approx([20.0])
     assert spec.soil_keys == ("phi_deg", "n") and spec.uncertain
     assert float(spec.rover.load(0.0)) == pytest.approx(135 * 1.62 / 6)
+
+
+def test_cli_design_json_and_report(tmp_path, capsys):
+    # The robust problem of the chance-constraint test (same shapes and starts: its
+    # compiled solver); the JSON's nominal metrics against the SciPy reference.
+    import json
+
+    rover = ROVER.replace("max_torque = 3.0", "max_torque = 30.0")
+    path = _file(tmp_path, rover + SD)
+    out = tmp_path / "report"
+    assert main(["design", str(path), "--samples", str(SAMPLES), "--confidence", str(CONFIDENCE), "--starts", "2",
+                 "--json", "--out", str(out)]) == 0
+    got = json.loads(capsys.readouterr().out)
+    keys = {"diameter", "width", "grouser_height", "slip", "energy_per_metre", "drawbar_pull_margin",
+            "max_slope_deg", "wheel_mass", "active_constraints", "distribution"}
+    assert keys <= set(got), keys - set(got)
+    assert got["grouser_height"] == pytest.approx(0.01)
+    margin, energy, _ = _reference_metrics(got, optim.load_rover(path).soil)
+    assert got["energy_per_metre"] == pytest.approx(energy, rel=1e-4)
+    assert got["drawbar_pull_margin"] == pytest.approx(margin, rel=1e-4, abs=1e-6)
+    # Robust to the soil: on the nominal one the climb has a margin.
+    assert got["drawbar_pull_margin"] > 0.0
+    for name in ("energy_per_metre", "drawbar_pull_margin", "max_slope_deg"):
+        d = got["distribution"][name]
+        assert d["p05"] <= d["mean"] <= d["p95"] and d["p05"] < d["p95"], (name, d)
+    assert {"REPORT.md", "design_map.png", "distributions.png"} <= {p.name for p in out.iterdir()}
+    assert f"{got['diameter']:.6g}" in (out / "REPORT.md").read_text()
