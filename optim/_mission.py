@@ -30,7 +30,7 @@ from diffwheel import Options, ParameterError, Soil, Wheel, jit
 
 from ._problem import MAX_ENTRY_ANGLE
 from ._rover import Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
-from ._solver import FEASIBILITY_TOLERANCE, INITIAL_PENALTY, KKT_TOLERANCE, augmented_lagrangian, initial_points
+from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, augmented_lagrangian, initial_points
 
 MISSION_OBJECTIVES = ("energy", "slope", "mass", "chi", "weighted")
 DEFAULT_SAMPLES = 64
@@ -227,7 +227,7 @@ class MissionDesign:
     - `evaluations`: model evaluations over all starts, each a value and gradient of the
       objective and constraints over every soil sample (`MultiplierLoop.evaluations`; the
       objective's unit at the box centre counts one).
-    - `multipliers`, `penalty`: the returned start's λ and μ, for a warm start (`design(warm=...)`).
+    - `multipliers`: the returned start's λ, for a warm start (`design(warm=...)`).
     """
 
     design: dict
@@ -243,7 +243,6 @@ class MissionDesign:
     feasible_starts: int
     evaluations: int
     multipliers: np.ndarray
-    penalty: float
 
 
 def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: int = 25, inner_steps: int = 30,
@@ -251,14 +250,14 @@ def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: i
     """Solve a `MissionProblem` by `optimise`'s multi-start augmented-Lagrangian L-BFGS.
 
     **Arguments:** as `optimise` (`starts`, `seed`, `max_outer`, `inner_steps`, `progress`);
-    `warm`: a neighbouring problem's result (the previous point of a front), whose design,
-    multipliers and penalty the first start begins at, instead of the box centre, λ = 0.
+    `warm`: a neighbouring problem's result (the previous point of a front), whose design
+    and multipliers λ the first start begins at, instead of the box centre and λ = 0.
 
     **Returns:** a `MissionDesign`.
     """
     nvar, names = len(problem.variables), problem.constraint_names()
     z = initial_points(starts, seed, nvar)
-    lam0, mu0 = np.zeros((starts, len(names))), np.full(starts, INITIAL_PENALTY)
+    lam0 = np.zeros((starts, len(names)))
     if warm is not None:
         lo, hi = np.asarray(problem.lower), np.asarray(problem.upper)
         x = np.array([warm.design[v] for v in problem.variables])
@@ -274,7 +273,7 @@ def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: i
         f0, _ = _mission_goal(problem, 0.5 * (problem.lower + problem.upper))
         scale, unit_evaluations = jnp.maximum(jnp.abs(f0), 1e-12), 1
     loop = augmented_lagrangian(problem, z, scale, len(names), max_outer, inner_steps, progress, "design",
-                                lam0=lam0, mu0=mu0)
+                                lam0=lam0)
     x, f, g, kkt, at_lower, at_upper, lam, done = (loop.x, loop.f, loop.g, loop.kkt, loop.at_lower, loop.at_upper,
                                                    loop.multipliers, loop.done)
     violation = np.max(np.maximum(g, 0.0), axis=1)
@@ -298,7 +297,7 @@ def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: i
                          active_constraints=active, converged=bool(done[k]), status=status, message=message,
                          kkt_residual=float(kkt[k]), iterations=int(loop.iterations[k]), starts=starts,
                          feasible_starts=int(feasible.sum()), evaluations=int(loop.evaluations.sum()) + unit_evaluations,
-                         multipliers=lam[k], penalty=float(loop.penalty[k]))
+                         multipliers=lam[k])
 
 
 @jit

@@ -219,7 +219,7 @@ class MultiplierLoop:
 
     **Fields:** `x` designs; `f` objectives; `g` constraints; `kkt` projected KKT
     residuals; `at_lower`, `at_upper` bounds reached; `bound_multipliers`; `multipliers`
-    λ and `penalty` μ at the last update (a warm start's `lam0`, `mu0`); `done`
+    λ at the last update (a warm start's `lam0`); `done`
     (feasible and stationary); `iterations` (L-BFGS iterations); `evaluations` (model
     evaluations: each value and gradient of the objective and constraints counts one,
     line-search trials and multiplier updates included).
@@ -233,17 +233,13 @@ class MultiplierLoop:
     at_upper: np.ndarray
     bound_multipliers: np.ndarray
     multipliers: np.ndarray
-    penalty: np.ndarray
     done: np.ndarray
     iterations: np.ndarray
     evaluations: np.ndarray
 
 
-INITIAL_PENALTY = 10.0
-
-
 def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, inner_steps: int, progress=None,
-                         name: str = "optimise", on_update=None, lam0=None, mu0=None) -> MultiplierLoop:
+                         name: str = "optimise", on_update=None, lam0=None) -> MultiplierLoop:
     """The multiplier loop of `optimise`, for any problem with its interface (`lower`,
     `upper`, `goal`, ...): `inner_steps` of L-BFGS on the augmented Lagrangian for every
     start (`_inner_solve`), then λ ← max(0, λ + μg) and μ ×10 where the violation did not
@@ -253,15 +249,15 @@ def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, in
     **Arguments:** `problem`; `z`, the starts' unconstrained points; `scale`, the
     objective's unit; `constraints`, the length of g; `max_outer`, `inner_steps`;
     `progress`, a text stream for one line per update headed `name`; `on_update(x)`,
-    called with every update's designs; `lam0`, `mu0`: the starts' initial multipliers
-    (starts, constraints) and penalties (starts,), e.g. a neighbouring problem's (a warm
-    start); None: 0 and `INITIAL_PENALTY`.
+    called with every update's designs; `lam0`: the starts' initial multipliers (starts,
+    constraints), e.g. a neighbouring problem's (a warm start; its penalty is not carried
+    over: μ grows to ill-conditioning by the end of a solve); None: 0.
 
     **Returns:** a `MultiplierLoop`.
     """
     starts = z.shape[0]
     lam = jnp.zeros((starts, constraints)) if lam0 is None else jnp.asarray(lam0, jnp.float64)
-    mu = jnp.full((starts,), INITIAL_PENALTY) if mu0 is None else jnp.asarray(mu0, jnp.float64)
+    mu = jnp.full((starts,), 10.0)
     last_violation = np.full(starts, np.inf)
     steps = jnp.asarray(inner_steps)
     iterations = np.zeros(starts, dtype=int)
@@ -287,8 +283,8 @@ def augmented_lagrangian(problem, z, scale, constraints: int, max_outer: int, in
                   f"{done.sum()}/{starts} starts converged", file=progress, flush=True)
         if done.all():
             break
-    return MultiplierLoop(x, f, g, kkt, at_lower, at_upper, bound_mult, np.asarray(lam), np.asarray(mu), done,
-                          iterations, evaluations)
+    return MultiplierLoop(x, f, g, kkt, at_lower, at_upper, bound_mult, np.asarray(lam), done, iterations,
+                          evaluations)
 
 
 def optimise(problem: DesignProblem, starts: int = 16, seed: int = 0, max_outer: int = 30,
