@@ -5,18 +5,22 @@
 The problem is `examples/lunar_rover.toml` on its nominal soil (D, B, slip, grouser height;
 every required slope climbed, the torque limit and the entry angle): minimise the energy per
 metre and the wheel mass, maximise the climbable slope. The gradient front is
-`optim.mission_front` (weighted sums over a simplex grid, augmented-Lagrangian L-BFGS);
-NSGA-II is pymoo's (a benchmark-only dependency: `pip install diffwheel[bench]`), with the
-constraints as pymoo inequality constraints, its population evaluated by the same vmapped
-JAX metrics. Both fronts are scored by pymoo's hypervolume in the objectives
-(E/E₀, m/m₀, −α/α₀) of the box centre's values, from one reference point (the nadir of the
-union of both fronts, plus 10 %).
+`optim.mission_front` (weighted sums over a simplex grid, then an ε-constraint sweep of
+wheel-mass limits; augmented-Lagrangian L-BFGS, one start a problem, each warm-started from
+the previous); NSGA-II is pymoo's (a benchmark-only dependency: `pip install
+diffwheel[bench]`), with the constraints as pymoo inequality constraints, its population
+evaluated by the same vmapped JAX metrics. Each side is scored on its final set (the
+gradient front's feasible designs; NSGA-II's feasible final population) by pymoo's
+hypervolume in the objectives (E, m, −α) divided by the first gradient design's, from one
+reference point (the nadir of the union of all fronts, plus 10 %).
 
-Model evaluations: NSGA-II's are its population times its generations; the gradient
-front's are its L-BFGS iterations summed over starts and weights, each a value and a
-gradient of the metrics (counted as one evaluation; line-search retrials, rare once
-L-BFGS has its curvature, are not counted, nor the multiplier updates: one per 20
-iterations). The section
+Model evaluations (a value and gradient of the metrics counts as one evaluation, as a
+value alone does): NSGA-II's are its population times its generations; the gradient
+front's are every value and gradient its solver asked for, counted inside the compiled
+L-BFGS loop (`MissionDesign.evaluations`: each start's first one, every line-search trial,
+one per multiplier update), summed over the problems, plus the one at the box centre that
+gives the objectives' scales. NSGA-II runs with several seeds (`--seeds`); the gradient
+front is compared with the best of them (the case least favourable to the gradients). The section
 `rover_pareto` of the results file (benchmarks/results.json) is replaced.
 """
 
@@ -41,10 +45,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(HERE / "results.json"))
     parser.add_argument("--quick", action="store_true", help="a small NSGA-II run, for a smoke test")
-    parser.add_argument("--points", type=int, default=7, help="weights per side of the simplex (default 7)")
+    parser.add_argument("--points", type=int, default=5, help="weights per side of the simplex (default 5)")
     parser.add_argument("--starts", type=int, default=1, help="starts per weight (default 1)")
-    parser.add_argument("--outer", type=int, default=8, help="multiplier updates per weight (default 8)")
+    parser.add_argument("--outer", type=int, default=10, help="multiplier updates per problem (default 10)")
     parser.add_argument("--inner", type=int, default=10, help="L-BFGS iterations per update (default 10)")
+    parser.add_argument("--mass-levels", type=int, default=22, help="ε-constraint designs (default 22)")
+    parser.add_argument("--seeds", type=int, default=3, help="NSGA-II seeds (default 3; the best is compared)")
     args = parser.parse_args(argv)
     from diffwheel.optim import _mission as mission
     from pymoo.algorithms.moo.nsga2 import NSGA2
@@ -72,9 +78,10 @@ def main(argv=None) -> int:
     weights = optim.weight_grid(args.points)
     optim.mission_front(spec, weights[:1], starts=args.starts, max_outer=1)   # compile
     t = time.perf_counter()
-    front = optim.mission_front(spec, weights, starts=args.starts, max_outer=args.outer, inner_steps=args.inner)
+    front = optim.mission_front(spec, weights, starts=args.starts, max_outer=args.outer, inner_steps=args.inner,
+                                mass_levels=args.mass_levels)
     gradient_seconds = time.perf_counter() - t
-    gradient_evaluations = sum(p["evaluations"] for p in front)
+    gradient_evaluations = 1 + sum(p["evaluations"] for p in front)   # 1: the scales at the box centre
     grad_points = np.array([[p["energy_per_metre"], p["wheel_mass"], -np.radians(p["max_slope_deg"])]
                             for p in front if p["status"] != "infeasible"])
 
@@ -88,27 +95,29 @@ def main(argv=None) -> int:
 
     population, generations = (40, 10) if args.quick else (100, 300)
     batch(jnp.asarray(np.tile(0.5 * (lower + upper), (population, 1))))   # compile
-    t = time.perf_counter()
-    result = minimize(Rover(), NSGA2(pop_size=population), ("n_gen", generations), seed=1, verbose=False)
-    nsga_seconds = time.perf_counter() - t
-    nsga_points = np.atleast_2d(result.F)
-    nsga_evaluations = int(result.algorithm.evaluator.n_eval)
-
+    runs = []
+    for seed in range(1, args.seeds + 1):
+        t = time.perf_counter()
+        result = minimize(Rover(), NSGA2(pop_size=population), ("n_gen", generations), seed=seed, verbose=False)
+        runs.append((np.atleast_2d(result.F), int(result.algorithm.evaluator.n_eval), time.perf_counter() - t))
     scale = np.abs(np.array([front[0]["energy_per_metre"], front[0]["wheel_mass"], np.radians(front[0]["max_slope_deg"])]))
-    union = np.vstack([grad_points, nsga_points]) / scale
+    union = np.vstack([grad_points] + [points for points, _, _ in runs]) / scale
     reference = union.max(axis=0) + 0.1 * np.abs(union.max(axis=0) - union.min(axis=0))
     hv = HV(ref_point=reference)
+    nsga = [{"seed": seed, "points": len(points), "evaluations": n, "seconds": seconds,
+             "hypervolume": float(hv(points / scale))} for seed, (points, n, seconds) in enumerate(runs, 1)]
+    best = max(nsga, key=lambda r: r["hypervolume"])
     section = {
         "problem": "examples/lunar_rover.toml, nominal soil: min energy per metre, min wheel mass, max climbable slope",
-        "gradient": {"weights": len(weights), "starts": args.starts, "updates": args.outer,
-                     "iterations_per_update": args.inner, "points": len(grad_points),
-                     "infeasible_weights": sum(p["status"] == "infeasible" for p in front), "evaluations": gradient_evaluations, "seconds": gradient_seconds,
+        "gradient": {"weights": len(weights), "mass_levels": args.mass_levels, "starts": args.starts,
+                     "updates": args.outer, "iterations_per_update": args.inner, "points": len(grad_points),
+                     "infeasible_problems": sum(p["status"] == "infeasible" for p in front),
+                     "evaluations": gradient_evaluations, "seconds": gradient_seconds,
                      "hypervolume": float(hv(grad_points / scale))},
-        "nsga2": {"population": population, "generations": generations, "points": len(nsga_points),
-                  "evaluations": nsga_evaluations, "seconds": nsga_seconds,
-                  "hypervolume": float(hv(nsga_points / scale))},
+        "nsga2": {"population": population, "generations": generations, "seeds": nsga,
+                  "evaluations": best["evaluations"], "hypervolume": best["hypervolume"]},
     }
-    section["evaluation_ratio"] = nsga_evaluations / max(gradient_evaluations, 1)
+    section["evaluation_ratio"] = best["evaluations"] / max(gradient_evaluations, 1)
     section["hypervolume_ratio"] = section["gradient"]["hypervolume"] / max(section["nsga2"]["hypervolume"], 1e-300)
     print(json.dumps(section, indent=2))
     if not args.quick:
