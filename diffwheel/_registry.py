@@ -119,3 +119,12 @@ def quantities(module) -> dict:
 def display_unit(unit: str) -> str:
     """A unit as tables show it: "–" for dimensionless."""
     return "–" if unit == DIMENSIONLESS else unit
+
+
+# The mission design (`diffwheel design`, `optim.MissionProblem`): the objectives a user
+# chooses from, and the defaults for a soil known within a range. Here, beside the
+# quantities, so that the command line states them without importing the optimiser.
+MISSION_OBJECTIVES = ("energy", "slope", "mass", "chi")
+MISSION_SAMPLES = 64        # soil samples of the sample-average approximation
+MISSION_CONFIDENCE = 0.9    # probability with which each constraint must hold
+MISSION_STARTS = 8          # starts run together

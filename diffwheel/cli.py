@@ -34,7 +34,14 @@ from ._params import (
     parse_setting,
     resolve_inputs,
 )
-from ._registry import DIMENSIONLESS, display_unit
+from ._registry import (
+    DIMENSIONLESS,
+    MISSION_CONFIDENCE,
+    MISSION_OBJECTIVES,
+    MISSION_SAMPLES,
+    MISSION_STARTS,
+    display_unit,
+)
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
@@ -690,14 +697,15 @@ def build_parser() -> argparse.ArgumentParser:
                 "ROVER.toml gives the rover (mass, wheels, gravity, slope_deg, max_torque, wheel_areal_mass), "
                 "the boxes on the design and the soil, optionally [soil_sd] or soil_covariance (docs/design.md).")
     p.add_argument("rover", metavar="ROVER.toml", help="the rover file")
-    p.add_argument("--objective", default="energy", choices=("energy", "slope", "mass", "chi"),
+    p.add_argument("--objective", default=MISSION_OBJECTIVES[0], choices=MISSION_OBJECTIVES,
                    help="minimise the energy per metre (default) or the wheel mass, or maximise the climbable "
                         "slope or chi")
-    p.add_argument("--confidence", type=float, default=0.9,
-                   help="probability P with which each constraint must hold over the soil (default 0.9)")
-    p.add_argument("--samples", type=int, default=64,
-                   help="soil samples of the sample-average approximation (default 64; ignored without uncertainty)")
-    p.add_argument("--starts", type=int, default=8, help="starts run together (default 8)")
+    p.add_argument("--confidence", type=float, default=MISSION_CONFIDENCE,
+                   help=f"probability P with which each constraint must hold over the soil (default {MISSION_CONFIDENCE})")
+    p.add_argument("--samples", type=int, default=MISSION_SAMPLES,
+                   help=f"soil samples of the sample-average approximation (default {MISSION_SAMPLES}; ignored "
+                        "without uncertainty)")
+    p.add_argument("--starts", type=int, default=MISSION_STARTS, help=f"starts run together (default {MISSION_STARTS})")
     p.add_argument("--pareto", action="store_true",
                    help="also the front of energy per metre, wheel mass and climbable slope (weighted sums, then "
                         "minimum energy under wheel-mass limits)")

@@ -27,14 +27,14 @@ import numpy as np
 
 import diffwheel as dw
 from diffwheel import Options, ParameterError, Soil, Wheel, jit
+from diffwheel._registry import MISSION_CONFIDENCE, MISSION_OBJECTIVES, MISSION_SAMPLES, MISSION_STARTS
 
 from ._problem import MAX_ENTRY_ANGLE
 from ._rover import Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
 from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, augmented_lagrangian, initial_points
 
-MISSION_OBJECTIVES = ("energy", "slope", "mass", "chi", "weighted")
-DEFAULT_SAMPLES = 64
-DEFAULT_CONFIDENCE = 0.9
+# A user's objectives, and the weighted sum of the trade-off sweep (`mission_front`).
+_OBJECTIVES = MISSION_OBJECTIVES + ("weighted",)
 # Per-slope constraints, in this order for each required slope.
 MISSION_CONSTRAINTS = ("drawbar_pull_margin", "max_torque", "entry_angle")
 # A warm start's sin(z) at most this far out: 1 % of the box from a bound.
@@ -88,11 +88,11 @@ class MissionProblem(eqx.Module):
     variables: tuple = eqx.field(static=True)
     epsilon: bool = eqx.field(static=True)
 
-    def __init__(self, spec: RoverSpec, objective: str = "energy", samples: int = DEFAULT_SAMPLES,
-                 confidence: float = DEFAULT_CONFIDENCE, seed: int = 0, weights=(1.0, 0.0, 0.0), scales=(1.0, 1.0, 1.0),
+    def __init__(self, spec: RoverSpec, objective: str = "energy", samples: int = MISSION_SAMPLES,
+                 confidence: float = MISSION_CONFIDENCE, seed: int = 0, weights=(1.0, 0.0, 0.0), scales=(1.0, 1.0, 1.0),
                  min_slope_deg=None, max_wheel_mass=None, epsilon: bool | None = None):
-        if objective not in MISSION_OBJECTIVES:
-            raise ParameterError(f"objective must be one of {', '.join(MISSION_OBJECTIVES[:4])}, got {objective!r}")
+        if objective not in _OBJECTIVES:
+            raise ParameterError(f"objective must be one of {', '.join(MISSION_OBJECTIVES)}, got {objective!r}")
         if not (isinstance(samples, int) and 1 <= samples <= 100_000):
             raise ParameterError(f"samples must be an integer in [1, 100000], got {samples!r}")
         if not (0.5 <= float(confidence) < 1.0):
@@ -121,7 +121,7 @@ class MissionProblem(eqx.Module):
         self.epsilon = bool(min_slope_deg is not None or max_wheel_mass is not None) if epsilon is None else epsilon
         self.reach = jnp.zeros(())
 
-    def tiled(self, samples: int, confidence: float = DEFAULT_CONFIDENCE) -> "MissionProblem":
+    def tiled(self, samples: int, confidence: float = MISSION_CONFIDENCE) -> "MissionProblem":
         """This deterministic problem with its one soil repeated `samples` times: the same
         problem (the mean and CVaR of equal values are that value) in the shapes of a
         robust problem of `samples` soils, so that both run one compiled solver."""
@@ -245,7 +245,7 @@ class MissionDesign:
     multipliers: np.ndarray
 
 
-def design(problem: MissionProblem, starts: int = 8, seed: int = 0, max_outer: int = 25, inner_steps: int = 30,
+def design(problem: MissionProblem, starts: int = MISSION_STARTS, seed: int = 0, max_outer: int = 25, inner_steps: int = 30,
            progress=None, warm: MissionDesign | None = None) -> MissionDesign:
     """Solve a `MissionProblem` by `optimise`'s multi-start augmented-Lagrangian L-BFGS.
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from diffwheel import ParameterError
+from diffwheel._registry import MISSION_CONFIDENCE
 
 from ._mission import MissionProblem, design, design_metrics, distribution, sample_metrics
 from ._rover import RoverSpec, soil_samples
@@ -32,7 +33,7 @@ def weight_grid(points: int) -> np.ndarray:
     return np.clip(np.array(rows), 0.0, 1.0)
 
 
-def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confidence: float = 0.9, starts: int = 4,
+def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confidence: float = MISSION_CONFIDENCE, starts: int = 4,
                   progress=None, warm: bool = True, mass_levels: int = 0, **solver) -> list[dict]:
     """The trade-off of energy per metre, wheel mass and climbable slope: a weighted-sum
     sweep, then an ε-constraint sweep where weighted sums cannot reach.
