@@ -1,11 +1,11 @@
 """Speed and memory of diffwheel against a plain SciPy baseline, in one run.
 
-    python benchmarks/run.py [--quick] [--out FILE.json] [--only fit]
+    python benchmarks/run.py [--quick] [--out FILE.json] [--only fit|startup]
 
 writes benchmarks/results.json (atomically; a --quick run writes the git-ignored
 benchmarks/results-quick.json instead, so that it never replaces a full run's record) and
-prints it; `--only fit` runs the calibration benchmark alone and replaces only its
-section (and its target) in the results file, with a date of its own. Measured:
+prints it; `--only fit` (or `startup`) runs the calibration (or command-line start-up)
+benchmark alone and replaces only its section (and its targets) in the results file. Measured:
 
 - steady-state points/s of the rolling model alone and of the full χ (rolling +
   steering + indices), compiled, over random feasible points;
@@ -400,10 +400,29 @@ def startup_seconds(repeats: int = 3) -> dict:
     wheel, soil = dw.Wheel(0.3, 0.15), dw.soil_preset()
     dw.evaluate(wheel, soil, 49.0, 0.3, 0.4)
     call = best_time(lambda: dw.evaluate(wheel, soil, 49.0, 0.3, 0.4), repeat=50)  # a call is short: many
-    return {"scipy_one_point_process": scipy, "evaluate_cold": cold, "evaluate_warm": warm,
+    return {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average_1min": os.getloadavg()[0],
+            "scipy_one_point_process": scipy, "evaluate_cold": cold, "evaluate_warm": warm,
             "optimise_warm": optimise_warm, "reproduce_warm": reproduce_warm, "evaluate_call_after_first": call,
             "ratios": {"evaluate_cold": cold / scipy, "evaluate_warm": warm / scipy,
                        "optimise_warm": optimise_warm / scipy}}
+
+
+# The benchmarks `--only` runs alone: each section's function, and how the targets it
+# measures are read from the section.
+_ALONE = {
+    "fit": (fit_seconds, {"fit_speedup_over_scipy": lambda s: s["speedup_over_scipy"]}),
+    "startup": (startup_seconds, {"evaluate_warm_over_scipy": lambda s: s["ratios"]["evaluate_warm"],
+                                  "evaluate_cold_over_scipy": lambda s: s["ratios"]["evaluate_cold"],
+                                  "optimise_warm_over_scipy": lambda s: s["ratios"]["optimise_warm"],
+                                  "reproduce_warm_seconds": lambda s: s["reproduce_warm"],
+                                  "evaluate_call_seconds": lambda s: s["evaluate_call_after_first"]}),
+}
+
+
+def _targets(measured: dict) -> dict:
+    """Each measured figure against its target."""
+    return {k: {"target": TARGETS[k], "measured": v, "met": v <= TARGETS[k] if k in _AT_MOST else v >= TARGETS[k]}
+            for k, v in measured.items()}
 
 
 def results_path(quick: bool, out: str | None = None) -> Path:
@@ -428,19 +447,17 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="smaller sizes (a 10^5-point sweep)")
     parser.add_argument("--out", default=None,
                         help="results file (default: benchmarks/results.json, or results-quick.json with --quick)")
-    parser.add_argument("--only", choices=("fit",), help="run one benchmark and replace its section in the results")
+    parser.add_argument("--only", choices=tuple(_ALONE),
+                        help="run one benchmark and replace its section (and its targets) in the results")
     args = parser.parse_args(argv)
     out = results_path(args.quick, args.out)
-    if args.only == "fit":
+    if args.only is not None:
         results = json.loads(out.read_text()) if out.exists() else {}
-        results["fit"] = fit_seconds()
-        measured = results["fit"]["speedup_over_scipy"]
-        results.setdefault("targets", {})["fit_speedup_over_scipy"] = {
-            "target": TARGETS["fit_speedup_over_scipy"], "measured": measured,
-            "met": measured >= TARGETS["fit_speedup_over_scipy"]}
-        text = json.dumps(results, indent=2)
-        write_text(out, text + "\n")
-        print(json.dumps(results["fit"], indent=2))
+        run_alone, reads = _ALONE[args.only]
+        results[args.only] = run_alone()
+        results.setdefault("targets", {}).update(_targets({k: read(results[args.only]) for k, read in reads.items()}))
+        write_text(out, json.dumps(results, indent=2) + "\n")
+        print(json.dumps(results[args.only], indent=2))
         return 0
     load_before = os.getloadavg()[0]  # the machine may be shared: say how busy it was
     soil, options = dw.build_inputs({})
@@ -488,16 +505,10 @@ def main(argv=None) -> int:
                 "gradient_over_forward": results["gradient"]["gradient_over_forward"],
                 "compile_seconds": results["compile_seconds"], "sweep_peak_rss_gb": sweep["peak_rss_gb"],
                 "speedup_over_scipy": results["speedup_over_scipy"]["sweep_end_to_end"],
-                "optimisation_seconds": results["optimisation"]["seconds_after_compilation"],
-                "evaluate_warm_over_scipy": results["startup"]["ratios"]["evaluate_warm"],
-                "evaluate_cold_over_scipy": results["startup"]["ratios"]["evaluate_cold"],
-                "optimise_warm_over_scipy": results["startup"]["ratios"]["optimise_warm"],
-                "reproduce_warm_seconds": results["startup"]["reproduce_warm"],
-                "evaluate_call_seconds": results["startup"]["evaluate_call_after_first"],
-                "fit_speedup_over_scipy": results["fit"]["speedup_over_scipy"]}
-    results["targets"] = {k: {"target": TARGETS[k], "measured": v,
-                              "met": v <= TARGETS[k] if k in _AT_MOST else v >= TARGETS[k]}
-                          for k, v in measured.items()}
+                "optimisation_seconds": results["optimisation"]["seconds_after_compilation"]}
+    for section, (_, reads) in _ALONE.items():
+        measured.update({k: read(results[section]) for k, read in reads.items()})
+    results["targets"] = _targets(measured)
     # Sections the other benchmark scripts wrote (sweep_ab.py, rover_pareto.py) stay.
     previous = json.loads(out.read_text()) if out.exists() else {}
     results = {**{k: v for k, v in previous.items() if k not in results}, **results}

@@ -207,7 +207,10 @@ class TracedFunction:
         if path is not None and path.exists():
             try:
                 stored = pickle.loads(path.read_bytes())
-                return _Entry(serialize_executable.deserialize_and_load(*stored["executable"]), stored["skeleton"], path)
+                # On the device it was compiled for, not on all of them (several CPU devices).
+                loaded = serialize_executable.deserialize_and_load(*stored["executable"],
+                                                                   execution_devices=jax.devices()[:1])
+                return _Entry(loaded, stored["skeleton"], path)
             except Exception as err:  # a damaged or foreign file: compile again, and replace it
                 _warn(f"stored executable {path} is not usable ({type(err).__name__}); compiling again")
         fun, out_trees = self.fun, []

@@ -10,14 +10,17 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import fit_data as fd
 import numpy as np
 import pytest
 
 import diffwheel as dw
+from diffwheel import optim
 from diffwheel.cli import main
 
+ROOT = Path(__file__).resolve().parents[1]
 STARTS = 8
 TRIALS = 30
 
@@ -130,6 +133,17 @@ def test_command_prints_the_schema_and_writes_a_usable_soil(data_file, tmp_path,
         assert inputs[k]["value"] == pytest.approx(printed["parameters"][k]["value"], rel=1e-12), k
     assert float(soil.K) == pytest.approx(printed["parameters"]["K"]["value"], rel=1e-12)
     assert "kphi" in (out / "REPORT.md").read_text()
+    # A rover file designs on the calibrated soil and its covariance, as `fit` wrote them.
+    rover = (ROOT / "examples" / "lunar_rover.toml").read_text().split("[soil_sd]")[0]
+    rover = rover.replace('soil = "lunar-nominal"', 'soil = "soil.toml"\nsoil_covariance = "fit.json"')
+    (out / "rover.toml").write_text(rover)
+    spec = optim.load_rover(out / "rover.toml")
+    written = json.loads((out / "fit.json").read_text())["covariance"]
+    assert spec.soil_keys == tuple(written) and set(spec.soil_keys) == set(fd.KEYS)
+    np.testing.assert_array_equal(spec.soil_covariance, [[written[a][b] for b in spec.soil_keys] for a in spec.soil_keys])
+    assert spec.inputs["kphi"]["value"] == pytest.approx(printed["parameters"]["kphi"]["value"], rel=1e-12)
+    assert spec.uncertain
+    (out / "rover.toml").unlink()
     # Again into the same folder: refused without --overwrite, before any work.
     assert main(args) == 2 and "--overwrite" in capsys.readouterr().err
 

@@ -112,3 +112,11 @@ def test_import_and_help_load_nothing_they_do_not_need(tmp_path):
 def test_the_overview_answers(args, tmp_path):
     out = run(args, tmp_path)
     assert out.returncode == 0 and ("evaluate" in out.stdout if args == ["--help"] else "diffwheel 0." in out.stdout)
+
+
+def test_a_stored_executable_runs_on_a_host_of_several_devices(tmp_path):
+    # Compiled for the first device, it must be loaded for that one, not for every device.
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_LOG_COMPILES": "1"}
+    first, second = run(POINT, tmp_path, env_extra=env), run(POINT, tmp_path, env_extra=env)
+    assert first.returncode == 0 and second.returncode == 0 and second.stdout == first.stdout
+    assert "_model" not in second.stderr and "stored executable" not in second.stderr
