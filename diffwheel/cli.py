@@ -431,6 +431,19 @@ def design_problem(args):
     return problem_from_spec(spec, soil, options, source), inputs
 
 
+def solver_outcome(infeasible: bool, converged: bool, message: str, summary: dict, as_json: bool) -> int | None:
+    """Exit code 1 if the solver found no feasible design (`message` on stderr, and the
+    `summary` on stdout with --json); else None, after a warning if it did not converge."""
+    if infeasible:
+        print(f"diffwheel: error: {message}", file=sys.stderr)
+        if as_json:
+            print(json.dumps(summary, indent=2))
+        return 1
+    if not converged:
+        warn(message)
+    return None
+
+
 def cmd_optimise(args) -> int:
     from . import optim
 
@@ -440,13 +453,8 @@ def cmd_optimise(args) -> int:
     if args.plot:
         optim.plot_design_path(problem, result, args.plot)
     summary = result.as_json()
-    if result.infeasible:
-        print(f"diffwheel: error: {result.message}", file=sys.stderr)
-        if args.json:
-            print(json.dumps(summary, indent=2))
-        return 1
-    if not result.converged:
-        warn(result.message)
+    if (code := solver_outcome(result.infeasible, result.converged, result.message, summary, args.json)) is not None:
+        return code
     warn_if_immobile(result.outputs["drawbar_pull"], "the optimal wheel", " (--min-drawbar-pull 0 asks for one that drives)")
     if args.sensitivity:
         summary["design_sensitivity"] = optim.design_sensitivity(problem, result)
@@ -522,13 +530,9 @@ def cmd_design(args) -> int:
                "status": result.status, "converged": result.converged, "message": result.message,
                "constraints": result.constraints, "samples": problem.samples if spec.uncertain else 0,
                "confidence": args.confidence if spec.uncertain else None, "evaluations": result.evaluations}
-    if result.status == "infeasible":
-        print(f"diffwheel: error: {result.message}", file=sys.stderr)
-        if args.json:
-            print(json.dumps(summary, indent=2))
-        return 1
-    if not result.converged:
-        warn(result.message)
+    infeasible = result.status == "infeasible"
+    if (code := solver_outcome(infeasible, result.converged, result.message, summary, args.json)) is not None:
+        return code
     samples = front_.report_samples(spec, problem, result.design)
     summary["distribution"] = front_.summary_distribution(samples)
     if samples:

@@ -115,7 +115,7 @@ def _strong(leaves) -> tuple | None:
     leaf is a tracer or not an array.
 
     The model computes in float64 whatever its inputs' types, and a weakly typed input
-    (a Python float) would make another program to export and compile."""
+    (a Python float) would make another program to compile."""
     strong, signature = [], []
     for leaf in leaves:
         if isinstance(leaf, jax.core.Tracer):
@@ -140,7 +140,7 @@ def _warn(message: str) -> None:
     print(f"diffwheel: warning: {message}", file=sys.stderr)
 
 
-class TracedFunction:
+class StoredFunction:
     """`fun` run through stored executables at concrete inputs, and through its `jax.jit`
     under an outer transformation or where no executable can be stored.
 
@@ -180,10 +180,15 @@ class TracedFunction:
             return self.fallback(*args, **kwargs)
         leaves, signature = converted
         memo = (tree, signature, described)
-        entry = self.entries.get(memo)
-        paths = tuple(jax.tree_util.keystr(path) for path, _ in leaves_paths)
-        if entry is None:
+
+        def make():
+            paths = tuple(jax.tree_util.keystr(path) for path, _ in leaves_paths)
             entry = self.entries[memo] = self._entry(tree, paths, signature, names, static, described)
+            return entry
+
+        entry = self.entries.get(memo)
+        if entry is None:
+            entry = make()
         if entry is False:
             return self.fallback(*args, **kwargs)
         if entry.path is not None:  # loaded from disk: its first run shows it works
@@ -192,7 +197,7 @@ class TracedFunction:
             except jax.errors.JaxRuntimeError as err:
                 _warn(f"stored executable {entry.path} does not run ({str(err).splitlines()[0]}); compiling again")
                 entry.path.unlink(missing_ok=True)
-                entry = self.entries[memo] = self._entry(tree, paths, signature, names, static, described)
+                entry = make()
                 out = entry.run(*leaves)
             entry.path = None
             return jax.tree.unflatten(entry.out_tree, out)
