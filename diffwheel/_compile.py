@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _jax  # noqa: F401  (float64 and the compilation cache, before any computation)
-from ._executables import StoredFunction, storable
+from ._traces import TracedFunction, storable
 
 _NO_YNN = {"xla_cpu_experimental_ynn_fusion_type": ""}
 
@@ -33,8 +33,8 @@ def compiler_options() -> dict:
 def jit(fun=None, **kwargs):
     """`jax.jit(fun, **kwargs)` compiled with `compiler_options()`; usable as a decorator,
     with or without arguments. For diffwheel's own functions (static arguments by name
-    only), a call at concrete inputs runs the executable compiled once and stored on disk
-    (`_executables`), so that a new process neither traces nor compiles the model again.
+    only), a call at concrete inputs runs the program traced once and stored on disk
+    (`_traces`), so that a new process does not trace the model again.
 
     The `jax.jit` object is made at the first call, not here: probing the options starts
     the JAX backend, which must wait until the user has chosen devices (`XLA_FLAGS`).
@@ -47,14 +47,11 @@ def jit(fun=None, **kwargs):
     def call(*args, **kw):
         nonlocal compiled
         if compiled is None:
-            def jitted():
-                return jax.jit(fun, compiler_options=compiler_options(), **kwargs)
-
+            jitted = jax.jit(fun, compiler_options=compiler_options(), **kwargs)
+            storable_here = storable(fun) and set(kwargs) <= {"static_argnames"}
             static = kwargs.get("static_argnames", ())
-            # The options are fixed by `_NO_YNN` and the jaxlib version, which the key holds.
-            compiled = (StoredFunction(fun, jitted, compiler_options, repr(_NO_YNN),
-                                       (static,) if isinstance(static, str) else static)
-                        if storable(fun) and set(kwargs) <= {"static_argnames"} else jitted())
+            compiled = (TracedFunction(fun, jitted, compiler_options(), (static,) if isinstance(static, str) else static)
+                        if storable_here else jitted)
         return compiled(*args, **kw)
 
     return call

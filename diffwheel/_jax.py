@@ -21,7 +21,7 @@ jax.config.update("jax_enable_x64", True)
 
 CACHE_ENV = "DIFFWHEEL_CACHE_DIR"
 # The folder of the cache `_enable_cache` switched on (None if off or not usable), where
-# the stored executables (`_executables`) go too.
+# the stored traces (`_traces`) go too.
 enabled_directory: str | None = None
 
 

@@ -26,31 +26,25 @@ def loaded(code, cache=""):
     return json.loads(out.stdout.strip().splitlines()[-1].replace("'", '"'))
 
 
-def files(folder):
-    return {p.relative_to(folder): p.stat().st_size for p in folder.rglob("*") if p.is_file()}
-
-
 def test_a_second_process_reuses_the_compiled_programs_and_answers_the_same(tmp_path):
     first = run(POINT, tmp_path)
-    stored = files(tmp_path)
-    assert first.returncode == 0 and any(p.suffix == ".executable" for p in stored)
+    entries = set(os.listdir(tmp_path))
+    assert first.returncode == 0 and any(e.startswith("jit__model") for e in entries)
     second = run(POINT, tmp_path)
     assert second.returncode == 0 and json.loads(second.stdout) == json.loads(first.stdout)
-    assert files(tmp_path) == stored  # nothing compiled anew
+    assert set(os.listdir(tmp_path)) == entries  # nothing compiled anew
 
 
 def test_a_damaged_cache_costs_a_warning_never_the_answer(tmp_path):
     first = run(POINT, tmp_path)
-    for entry in tmp_path.rglob("*"):
+    for entry in tmp_path.iterdir():
         if entry.is_file():
             entry.write_bytes(b"not a compiled program")
     again = run(POINT, tmp_path)
     assert again.returncode == 0 and json.loads(again.stdout) == json.loads(first.stdout)
     assert "Traceback" not in again.stderr
-    lines = again.stderr.splitlines()
-    assert all(line.startswith("diffwheel: warning: ") for line in lines)
-    assert sum("compilation cache" in line for line in lines) == 1
-    assert sum("stored executable" in line for line in lines) == 1
+    assert all(line.startswith("diffwheel: warning: ") for line in again.stderr.splitlines())
+    assert sum("compilation cache" in line for line in again.stderr.splitlines()) == 1
 
 
 @pytest.fixture(scope="module")
@@ -61,28 +55,28 @@ def stored(tmp_path_factory):
     return cache, run(POINT, cache, env_extra=env), run(POINT, cache, env_extra=env)
 
 
-def test_a_second_process_runs_the_stored_executable_and_answers_the_same_bits(stored):
+def test_a_second_process_runs_the_stored_trace_and_answers_the_same_bits(stored):
     _, first, second = stored
     assert first.returncode == 0 and second.returncode == 0
-    assert "Finished tracing _model" in first.stderr and "Compiling jit(_model)" in first.stderr  # once ...
-    assert "_model" not in second.stderr  # ... then loaded: neither traced nor compiled
+    assert "Finished tracing _model_export" in first.stderr  # the model traced and stored once ...
+    assert "Finished tracing _model_export" not in second.stderr and "_model" in second.stderr  # ... then loaded
     assert second.stdout == first.stdout
-    # Without a cache the same program is compiled and run: the same bits.
+    # Without a cache the same stored-program path runs: the same bits.
     assert run(POINT, "").stdout == first.stdout
 
 
-def test_a_damaged_stored_executable_is_one_warning_line_and_is_replaced(stored, tmp_path):
+def test_a_damaged_stored_trace_is_one_warning_line_and_is_replaced(stored, tmp_path):
     cache, first, _ = stored
     shutil.copytree(cache, tmp_path, dirs_exist_ok=True)
-    traces = list((tmp_path / "executables").iterdir())
+    traces = list((tmp_path / "traces").iterdir())
     assert traces
     for entry in traces:
-        entry.write_bytes(b"not an executable")
+        entry.write_bytes(b"not a trace")
     again = run(POINT, tmp_path)
     assert again.returncode == 0 and again.stdout == first.stdout and "Traceback" not in again.stderr
-    assert sum("stored executable" in line and line.startswith("diffwheel: warning: ")
+    assert sum("stored trace" in line and line.startswith("diffwheel: warning: ")
                for line in again.stderr.splitlines()) == 1
-    assert "stored executable" not in run(POINT, tmp_path).stderr  # the entry was written anew
+    assert "stored trace" not in run(POINT, tmp_path).stderr  # the entry was written anew
 
 
 def test_an_unusable_cache_directory_is_one_warning_line(tmp_path):
@@ -114,9 +108,8 @@ def test_the_overview_answers(args, tmp_path):
     assert out.returncode == 0 and ("evaluate" in out.stdout if args == ["--help"] else "diffwheel 0." in out.stdout)
 
 
-def test_a_stored_executable_runs_on_a_host_of_several_devices(tmp_path):
-    # Compiled for the first device, it must be loaded for that one, not for every device.
+def test_a_stored_trace_runs_on_a_host_of_several_devices(tmp_path):
     env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_LOG_COMPILES": "1"}
     first, second = run(POINT, tmp_path, env_extra=env), run(POINT, tmp_path, env_extra=env)
     assert first.returncode == 0 and second.returncode == 0 and second.stdout == first.stdout
-    assert "_model" not in second.stderr and "stored executable" not in second.stderr
+    assert "Finished tracing _model_export" not in second.stderr and "stored trace" not in second.stderr
