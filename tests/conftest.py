@@ -1,6 +1,7 @@
-"""Test-run settings: a compilation cache of this run's own (shared with the processes the
-tests start and, under pytest-xdist, with every worker of the run, so that each program
-compiles once per run; removed at the end)."""
+"""Test-run settings: a compilation cache of this process's own (shared with the processes
+the tests start, so that each program compiles once per run; removed at the end). Under
+pytest-xdist each worker has its own: JAX writes its cache entries in place, and a
+process reading an entry another is writing would find it damaged."""
 
 import os
 import shutil
@@ -8,15 +9,12 @@ import tempfile
 
 import pytest
 
-# xdist's workers inherit the folder from the process that starts them.
-_WORKER = "PYTEST_XDIST_WORKER" in os.environ
-if not _WORKER:
-    os.environ["DIFFWHEEL_CACHE_DIR"] = tempfile.mkdtemp(prefix="diffwheel-test-cache-")
+_CACHE = tempfile.mkdtemp(prefix="diffwheel-test-cache-")
+os.environ["DIFFWHEEL_CACHE_DIR"] = _CACHE
 
 
 def pytest_unconfigure(config):
-    if not _WORKER:
-        shutil.rmtree(os.environ["DIFFWHEEL_CACHE_DIR"], ignore_errors=True)
+    shutil.rmtree(_CACHE, ignore_errors=True)
 
 
 def pytest_collection_modifyitems(config, items):
