@@ -37,8 +37,8 @@ class _LocalWorker(WorkerPlugin):
     """A worker of a local cluster runs on a core of its own and ignores SIGINT.
 
     Pinned before JAX starts, XLA sizes its thread pool to the one core: one thread
-    evaluates the model with a quarter less CPU time than XLA's threads on every core,
-    which two workers would share (docs/performance.md). A Ctrl-C, which reaches every
+    evaluates the model in less CPU time than XLA's threads spread over every core, which
+    the other workers share (docs/performance.md). A Ctrl-C, which reaches every
     process of the terminal's group, is the client's to handle (a worker would die of it
     with a traceback, and its nanny would start another).
     """
@@ -94,11 +94,12 @@ def client(workers: int, scheduler=None):
     # No dashboard; the scheduler's HTTP server (health, metrics) on a free port rather than
     # 8787, which another cluster may hold. Dask's nannies start workers with glibc's
     # MALLOC_TRIM_THRESHOLD_ set, which also fixes malloc's mmap threshold: XLA's buffers of
-    # every compiled call are then mapped and unmapped afresh, and a worker evaluates the
-    # model about a third slower (docs/performance.md). Local workers keep glibc's defaults.
-    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                      silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
+    # every compiled call are then mapped and unmapped afresh, which slows the model
+    # (docs/performance.md). Local workers keep glibc's defaults.
+    glibc_malloc = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
+    with glibc_malloc, LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                    dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                    silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
             Client(cluster, set_as_default=False) as local:
         local.register_plugin(_LocalWorker(usable_cores()))
         yield local
