@@ -18,6 +18,7 @@ COMMANDS = {
     "design": "the wheel of a rover's mission, robust to the soil's uncertainty",
     "fit": "calibrate soil parameters to measured wheel tests, with standard errors",
     "soils": "the soil presets, their values and sources",
+    "server": "the resident process that answers the quick commands at once",
 }
 DESCRIPTION = "Differentiable terramechanics of rigid rover wheels."
 
@@ -66,26 +67,39 @@ def warning_line(message, category, filename, lineno, file=None, line=None):
     warn(text)
 
 
+def run_here(argv: list) -> int:
+    """Run the command `argv` in this process."""
+    import warnings
+
+    _said.clear()  # once a command, in a server as in a process of its own
+    # Before the command's modules load: their first compilations may warn already.
+    warnings.showwarning = warning_line
+    from .cli import main as run
+
+    return run(argv)
+
+
 def main(argv=None) -> int:
-    """Entry point of the `diffwheel` console script."""
+    """Entry point of the `diffwheel` console script: a served command on the resident
+    server (`_server`), any other command here; the overview and `server` without JAX."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in COMMANDS:
-        import warnings
+    from . import _server
 
-        # Before the command's modules load: their first compilations may warn already.
-        warnings.showwarning = warning_line
-        from .cli import main as run
-
-        return run(argv)
+    if argv and argv[0] in COMMANDS and argv[0] != "server":
+        served = _server.run_served(argv)
+        return run_here(argv) if served is None else served
     parser = overview_parser()
     commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     for name, line in COMMANDS.items():
-        commands.add_parser(name, help=line)
+        if name == "server":
+            _server.add_arguments(commands.add_parser(name, help=line, description=f"{line}. {_server.DETAILS}"))
+        else:
+            commands.add_parser(name, help=line)
     try:
-        parser.parse_args(argv)  # --help and --version exit here, anything else is an error
+        args = parser.parse_args(argv)  # --help and --version exit here
     except SystemExit as stop:
         return stop.code
-    return 2
+    return _server.control(args)  # the one command the overview's parser runs
 
 
 if __name__ == "__main__":

@@ -17,23 +17,13 @@ import sys
 
 import jax
 
+from ._host import CACHE_ENV, cache_directory
+
 jax.config.update("jax_enable_x64", True)
 
-CACHE_ENV = "DIFFWHEEL_CACHE_DIR"
 # The folder of the cache `_enable_cache` switched on (None if off or not usable), where
 # the stored traces (`_traces`) go too.
 enabled_directory: str | None = None
-
-
-def cache_directory() -> str | None:
-    """Where the compilation cache goes: `DIFFWHEEL_CACHE_DIR` (None if it is empty), else
-    the user's cache directory for diffwheel."""
-    value = os.environ.get(CACHE_ENV)
-    if value is not None:
-        return value or None
-    import platformdirs
-
-    return os.path.join(platformdirs.user_cache_dir("diffwheel"), "jax")
 
 
 def _usable(path: str) -> str | None:

@@ -40,6 +40,7 @@ from zarr.codecs import BloscCodec
 from ._batch import DEFAULT_CHUNK, OPERATING_INPUTS, OUTPUT_KEYS, OUTPUT_UNITS, chunk_size, collect, evaluate_range
 from ._contact import Status
 from ._evaluate import DEFAULT_YAW_DEG
+from ._host import code_fingerprint
 from ._io import atomic_path, check_output, exclusive_lock, replace_path, write_text
 from ._params import (
     NUMERIC_KEYS,
@@ -53,7 +54,6 @@ from ._params import (
     given,
     soil_preset,
 )
-from ._traces import code_fingerprint
 from ._version import __version__
 
 # Numeric `--set` keys: the soil and option parameters a sweep can vary point by point

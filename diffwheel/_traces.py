@@ -19,10 +19,7 @@ callbacks) runs under plain `jax.jit`.
 
 from __future__ import annotations
 
-import functools
 import hashlib
-import importlib.metadata
-import importlib.util
 import inspect
 import os
 import pickle
@@ -35,9 +32,8 @@ import numpy as np
 from jax import export
 
 from . import _jax
+from ._host import code_fingerprint
 
-# The packages whose code a trace runs: a new version may trace another program.
-_TRACED_PACKAGES = ("jax", "jaxlib", "equinox", "optax", "numpy")
 _SUFFIX = ".trace"
 
 
@@ -54,28 +50,6 @@ class _Entry:
         device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
         self.run = jax.jit(run, in_shardings=device, compiler_options=compiler_options)
         self.out_tree = jax.tree.structure(skeleton)
-
-
-@functools.cache
-def code_fingerprint() -> str:
-    """Hash of the source of diffwheel (with `diffwheel.optim`) and the versions of the
-    packages it traces through: a result from other code, even in the last bit, is never
-    taken for this code's."""
-    digest = hashlib.sha256()
-    for package in _TRACED_PACKAGES:
-        try:
-            digest.update(f"{package}={importlib.metadata.version(package)};".encode())
-        except importlib.metadata.PackageNotFoundError:
-            digest.update(f"{package}=none;".encode())
-    folders = [Path(__file__).parent]
-    optim = importlib.util.find_spec("diffwheel.optim")
-    if optim is not None and optim.origin is not None:
-        folders.append(Path(optim.origin).parent)
-    for folder in folders:
-        for source in sorted(folder.rglob("*.py")):
-            digest.update(str(source.relative_to(folder)).encode())
-            digest.update(source.read_bytes())
-    return digest.hexdigest()
 
 
 def _directory() -> Path | None:

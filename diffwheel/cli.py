@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _server
 from ._batch import DEFAULT_CHUNK
 from ._entry import COMMANDS, one_line, overview_parser, warn, warning_line
 from ._evaluate import OUTPUT_QUANTITIES, evaluate
@@ -744,6 +745,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("soils")
     p.add_argument("--json", action="store_true", help="print {name: {values, source, assumed}}")
     p.set_defaults(run=cmd_soils)
+
+    p = command("server", _server.DETAILS)
+    _server.add_arguments(p)
+    p.set_defaults(run=_server.control)
     return parser
 
 

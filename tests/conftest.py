@@ -1,7 +1,9 @@
 """Test-run settings: a compilation cache of this process's own (shared with the processes
 the tests start, so that each program compiles once per run; removed at the end). Under
 pytest-xdist each worker has its own: JAX writes its cache entries in place, and a
-process reading an entry another is writing would find it damaged."""
+process reading an entry another is writing would find it damaged. The command line's
+resident server is off, so that each command a test runs is a process of its own and
+none outlives the run; test_server.py switches it on for its own tests."""
 
 import os
 import shutil
@@ -11,6 +13,7 @@ import pytest
 
 _CACHE = tempfile.mkdtemp(prefix="diffwheel-test-cache-")
 os.environ["DIFFWHEEL_CACHE_DIR"] = _CACHE
+os.environ["DIFFWHEEL_SERVER"] = "off"
 
 
 def pytest_unconfigure(config):

@@ -1,0 +1,50 @@
+"""What a process knows of its installation without importing JAX: where the compilation
+cache lives and a fingerprint of the code, for the command line's server (`_server`) as
+for the cache (`_jax`) and the stored traces (`_traces`).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.metadata
+import importlib.util
+import os
+from pathlib import Path
+
+CACHE_ENV = "DIFFWHEEL_CACHE_DIR"
+# The packages whose code a trace runs: a new version may trace another program.
+_TRACED_PACKAGES = ("jax", "jaxlib", "equinox", "optax", "numpy")
+
+
+def cache_directory() -> str | None:
+    """Where the compilation cache goes: `DIFFWHEEL_CACHE_DIR` (None if it is empty), else
+    the user's cache directory for diffwheel."""
+    value = os.environ.get(CACHE_ENV)
+    if value is not None:
+        return value or None
+    import platformdirs
+
+    return os.path.join(platformdirs.user_cache_dir("diffwheel"), "jax")
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """Hash of the source of diffwheel (with `diffwheel.optim`) and the versions of the
+    packages it traces through: a result from other code, even in the last bit, is never
+    taken for this code's."""
+    digest = hashlib.sha256()
+    for package in _TRACED_PACKAGES:
+        try:
+            digest.update(f"{package}={importlib.metadata.version(package)};".encode())
+        except importlib.metadata.PackageNotFoundError:
+            digest.update(f"{package}=none;".encode())
+    folders = [Path(__file__).parent]
+    optim = importlib.util.find_spec("diffwheel.optim")
+    if optim is not None and optim.origin is not None:
+        folders.append(Path(optim.origin).parent)
+    for folder in folders:
+        for source in sorted(folder.rglob("*.py")):
+            digest.update(str(source.relative_to(folder)).encode())
+            digest.update(source.read_bytes())
+    return digest.hexdigest()

@@ -1,0 +1,155 @@
+"""The command line's resident server: a served command prints byte for byte what it
+prints in a process of its own, a second command is answered by the same server, and
+an interrupted command, a killed server and a removed cache folder each leave a state
+from which the next command answers."""
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from diffwheel import _server
+
+POINT = ["evaluate", "--diameter", "0.3", "--width", "0.15", "--load", "49", "--slip", "0.3"]
+# A first `optimise` compiles its solver for many seconds: a command to interrupt.
+DESIGN = ["optimise", "--load", "32.7", "--diameter-range", "0.2", "0.4", "--width-range", "0.1", "0.2",
+          "--slip-range", "0.05", "0.6", "--max-torque", "1.5", "--json"]
+
+
+def environment(cache, served=True):
+    env = dict(os.environ, DIFFWHEEL_CACHE_DIR=str(cache))
+    env["DIFFWHEEL_SERVER"] = "on" if served else "off"
+    return env
+
+
+def run(args, env, **kw):
+    return subprocess.run([sys.executable, "-m", "diffwheel", *args], capture_output=True, text=True, env=env, **kw)
+
+
+def alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie, exited but not yet reaped, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def status(env, timeout=30):
+    out = run(["server", "status", "--json"], env, timeout=timeout)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """A cache folder whose server the tests start; every server of it stopped at the end."""
+    cache = tmp_path_factory.mktemp("served")
+    env = environment(cache)
+    yield cache, env
+    run(["server", "stop"], env, timeout=60)
+
+
+def test_a_served_command_prints_what_it_prints_in_its_own_process(served, tmp_path):
+    cache, env = served
+    own = environment(tmp_path, served=False)
+    for args in (POINT + ["--json"], POINT, POINT[:-2] + ["--slip", "1.5"], ["soils", "--json"],
+                 ["evaluate", "--help"]):
+        here, there = run(args, own), run(args, env)
+        assert (there.returncode, there.stdout, there.stderr) == (here.returncode, here.stdout, here.stderr), args
+    assert run(POINT[:-2] + ["--slip", "1.5"], env).returncode == 2
+    assert status(own) == []  # DIFFWHEEL_SERVER=off starts none
+    # Relative paths are the caller's: the server works in the caller's directory.
+    missing = run(POINT + ["--soil", "no-such-soil.toml"], env, cwd=tmp_path)
+    assert missing.returncode == 2 and "no-such-soil.toml" in missing.stderr
+
+
+def test_later_commands_are_answered_by_the_same_server(served):
+    _, env = served
+    run(POINT, env)
+    before = status(env)
+    assert len(before) == 1
+    run(POINT[:-2] + ["--slip", "0.2"], env)
+    after = status(env)
+    assert [s["pid"] for s in after] == [before[0]["pid"]]
+    assert after[0]["served"] == before[0]["served"] + 1
+
+
+def test_a_killed_server_is_replaced_and_the_answer_is_the_same(served):
+    _, env = served
+    first = run(POINT + ["--json"], env)
+    (old,) = status(env)
+    os.kill(old["pid"], signal.SIGKILL)
+    again = run(POINT + ["--json"], env)
+    assert again.returncode == 0 and again.stdout == first.stdout and "Traceback" not in again.stderr
+    (new,) = status(env)
+    assert new["pid"] != old["pid"]
+
+
+def test_an_interrupted_command_exits_130_and_the_next_one_is_answered(served):
+    _, env = served
+    run(POINT, env)
+    caller = subprocess.Popen([sys.executable, "-m", "diffwheel", *DESIGN], env=env, text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    time.sleep(3.0)  # the server is compiling the solver
+    caller.send_signal(signal.SIGINT)
+    out, err = caller.communicate(timeout=30)
+    assert caller.returncode == 130 and err.splitlines()[-1] == "diffwheel: interrupted"
+    # The interrupted command is ended (with its server, if inside a compilation) within
+    # seconds: the server answers, or is gone, long before the solver would have compiled.
+    status(env, timeout=10)
+    assert run(POINT + ["--json"], env, timeout=60).returncode == 0
+
+
+def test_a_server_whose_cache_directory_is_removed_exits(tmp_path):
+    cache = tmp_path / "cache"
+    env = environment(cache)
+    assert run(POINT, env).returncode == 0
+    (server,) = status(env)
+    shutil.rmtree(cache)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if not alive(server["pid"]):
+            assert not os.path.exists(server["socket"])
+            return
+        time.sleep(0.2)
+    os.kill(server["pid"], signal.SIGKILL)
+    pytest.fail("the server outlived its cache directory by 30 s")
+
+
+# Commands that never end: in Python code, which an interrupt reaches, and inside one call
+# of C code that has let go of the interpreter (as XLA does compiling), which it does not.
+ENDLESS = {"python": "lambda argv: [0 for _ in iter(int, 1)]", "c": "lambda argv: __import__('time').sleep(1e6)"}
+
+
+@pytest.mark.parametrize("where", ENDLESS)
+def test_a_command_whose_caller_goes_is_ended(tmp_path, where):
+    path = tmp_path / "test.sock"
+    code = f"import sys, pathlib; from diffwheel import _server; _server.serve(pathlib.Path(sys.argv[1]), command={ENDLESS[where]})"
+    server = subprocess.Popen([sys.executable, "-c", code, str(path)])
+    try:
+        deadline = time.monotonic() + 60
+        while not path.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        caller = socket.socket(socket.AF_UNIX)
+        caller.connect(str(path))
+        _server._send(caller, {"argv": ["evaluate"], "cwd": str(tmp_path), "env": dict(os.environ)})
+        time.sleep(0.5)
+        caller.close()  # as a client interrupted by Ctrl-C
+        if where == "python":  # interrupted: the server goes on and answers
+            again = socket.socket(socket.AF_UNIX)
+            again.settimeout(10)
+            again.connect(str(path))
+            _server._send(again, {"control": "status"})
+            assert _server._receive(again)["served"] == 1
+        else:  # beyond an interrupt's reach: the server ends with it
+            assert server.wait(timeout=10) == 130
+    finally:
+        server.kill()
+        server.wait()
