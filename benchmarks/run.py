@@ -380,6 +380,10 @@ def startup_seconds(repeats: int = 3) -> dict:
     of one point with an empty compilation cache (cold) and again (warm), `optimise` and
     `reproduce` warm, against the SciPy reference answering one point as a process; and one
     `dw.evaluate` call in this process after the first. Best of `repeats` for the warm ones.
+
+    The quick commands as a user runs them, through the resident server the first of
+    them starts (`diffwheel server`), and each in a process of its own
+    (`DIFFWHEEL_SERVER=off`, in another cache folder), for the record.
     """
     point = ["--diameter", "0.3", "--width", "0.15", "--load", "49", "--slip", "0.3", "--json"]
     # The torque-limited problem of `optimisation_seconds`, so that the process's own work is known.
@@ -388,23 +392,30 @@ def startup_seconds(repeats: int = 3) -> dict:
     scipy_point = (f"import sys; sys.path.insert(0, {str(HERE.parent / 'tests')!r}); import numpy as np, reference; "
                    "reference.indices(0.3, 0.15, 49.0, 0.3, np.radians(25.0), reference.SOIL_TABLE1)")
     cli = [sys.executable, "-m", "diffwheel"]
-    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
-        env = dict(os.environ, DIFFWHEEL_CACHE_DIR=cache)
-        scipy = min(_wall([sys.executable, "-c", scipy_point], env) for _ in range(repeats))
+
+    def quick_commands(env):
         cold = _wall(cli + ["evaluate", *point], env)
         warm = min(_wall(cli + ["evaluate", *point], env) for _ in range(repeats))
         _wall(cli + ["optimise", *design], env)
-        optimise_warm = min(_wall(cli + ["optimise", *design], env) for _ in range(repeats))
+        return {"evaluate_cold": cold, "evaluate_warm": warm,
+                "optimise_warm": min(_wall(cli + ["optimise", *design], env) for _ in range(repeats))}
+
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as own, \
+            tempfile.TemporaryDirectory() as out:
+        env = dict(os.environ, DIFFWHEEL_CACHE_DIR=cache, DIFFWHEEL_SERVER="on")
+        scipy = min(_wall([sys.executable, "-c", scipy_point], env) for _ in range(repeats))
+        served = quick_commands(env)
+        subprocess.run(cli + ["server", "stop"], env=env, check=True, capture_output=True)
+        alone = quick_commands(dict(env, DIFFWHEEL_CACHE_DIR=own, DIFFWHEEL_SERVER="off"))
         _wall(cli + ["reproduce", "--out", f"{out}/r", "--overwrite"], env)
         reproduce_warm = _wall(cli + ["reproduce", "--out", f"{out}/r", "--overwrite"], env)
     wheel, soil = dw.Wheel(0.3, 0.15), dw.soil_preset()
     dw.evaluate(wheel, soil, 49.0, 0.3, 0.4)
     call = best_time(lambda: dw.evaluate(wheel, soil, 49.0, 0.3, 0.4), repeat=50)  # a call is short: many
     return {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average_1min": os.getloadavg()[0],
-            "scipy_one_point_process": scipy, "evaluate_cold": cold, "evaluate_warm": warm,
-            "optimise_warm": optimise_warm, "reproduce_warm": reproduce_warm, "evaluate_call_after_first": call,
-            "ratios": {"evaluate_cold": cold / scipy, "evaluate_warm": warm / scipy,
-                       "optimise_warm": optimise_warm / scipy}}
+            "scipy_one_point_process": scipy, **served, "reproduce_warm": reproduce_warm,
+            "evaluate_call_after_first": call, "ratios": {k: v / scipy for k, v in served.items()},
+            "each_in_its_own_process": {**alone, "ratios": {k: v / scipy for k, v in alone.items()}}}
 
 
 # The benchmarks `--only` runs alone: each section's function, and how the targets it

@@ -89,8 +89,9 @@ class Performance(eqx.Module):
     def as_floats(self) -> dict:
         """`as_dict` with Python floats (for JSON), at a single point."""
         def convert(tree):
-            return {k: convert(v) for k, v in tree.items()} if isinstance(tree, dict) else float(np.asarray(tree))
-        return convert(self.as_dict())
+            return {k: convert(v) for k, v in tree.items()} if isinstance(tree, dict) else float(tree)
+        # The outputs computed from fields (the total moment) in NumPy: no JAX program to make.
+        return convert(jax.tree.map(np.asarray, self).as_dict())
 
 
 def _model(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options, slip_angle=None) -> Performance:
