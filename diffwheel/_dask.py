@@ -19,9 +19,11 @@ noticeable fraction of a second to import, and small sweeps stay in-process.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import logging
 import os
 import signal
+import threading
 
 import dask.config
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed
@@ -31,6 +33,19 @@ from ._sweep import WorkerError, usable_cores
 
 # How long to wait for a scheduler given by address to answer.
 CONNECT_SECONDS = 30
+# Dask settings of a local cluster, whose workers share the cores with nothing else:
+# - Dask's nannies start workers with glibc's MALLOC_TRIM_THRESHOLD_ set, which also fixes
+#   malloc's mmap threshold: XLA's buffers of every compiled call are then mapped and
+#   unmapped afresh, which slows the model. Local workers keep glibc's defaults.
+# - The monitors that feed a dashboard (there is none) and the sampling profiler take CPU
+#   time from the pinned worker they run in: off, or seldom (docs/performance.md).
+_LOCAL_CONFIG = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 class _LocalWorker(WorkerPlugin):
@@ -55,6 +70,9 @@ class _LocalWorker(WorkerPlugin):
             for thread in os.listdir("/proc/self/task"):  # an affinity is a thread's own
                 with contextlib.suppress(OSError):
                     os.sched_setaffinity(int(thread), core)
+        # The model's modules load while the client prepares the tasks (a task that comes
+        # first waits for them on the import lock).
+        threading.Thread(target=importlib.import_module, args=("diffwheel._sweep",), daemon=True).start()
 
 
 def _worker_environment() -> dict:
@@ -92,12 +110,8 @@ def client(workers: int, scheduler=None):
             yield connected
         return
     # No dashboard; the scheduler's HTTP server (health, metrics) on a free port rather than
-    # 8787, which another cluster may hold. Dask's nannies start workers with glibc's
-    # MALLOC_TRIM_THRESHOLD_ set, which also fixes malloc's mmap threshold: XLA's buffers of
-    # every compiled call are then mapped and unmapped afresh, which slows the model
-    # (docs/performance.md). Local workers keep glibc's defaults.
-    glibc_malloc = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
-    with glibc_malloc, LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+    # 8787, which another cluster may hold.
+    with dask.config.set(_LOCAL_CONFIG), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                     dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                     silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
             Client(cluster, set_as_default=False) as local:
