@@ -160,3 +160,22 @@ def test_the_default_local_cluster_gives_the_same_bits(tmp_path, capsys):
     assert main(CLI + ["--workers", "0", "--out", str(tmp_path / "p.zarr")]) == 0
     with xr.open_zarr(tmp_path / "w.zarr") as w, xr.open_zarr(tmp_path / "p.zarr") as p:
         assert_same_bits(w, p.load())
+
+
+def _worker_settings():
+    import dask.config
+
+    return (sorted(os.sched_getaffinity(0)), os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+            dask.config.get("distributed.worker.profile.enabled"))
+
+
+def test_a_local_cluster_s_workers_are_pinned_apart_with_glibc_malloc_and_no_profiler():
+    from diffwheel import _dask, _sweep
+
+    cores = _sweep.usable_cores()
+    workers = min(2, len(cores))
+    with _dask.client(workers) as client:
+        settings = list(client.run(_worker_settings).values())
+    assert len(settings) == workers
+    assert sorted(core for pinned, _, _ in settings for core in pinned) == sorted(cores[:workers])
+    assert all(len(pinned) == 1 and trim is None and profiler is False for pinned, trim, profiler in settings)
