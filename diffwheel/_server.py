@@ -239,6 +239,16 @@ class _Stream(io.TextIOBase):
         return len(text)
 
 
+def _set_environment(env: dict) -> None:
+    """Make this process's environment `env`, changing only the variables that differ
+    (the C library's environment is not safe to rewrite wholesale under running threads)."""
+    for key in set(os.environ) - set(env):
+        del os.environ[key]
+    for key, value in env.items():
+        if os.environ.get(key) != value:
+            os.environ[key] = value
+
+
 def _status(code) -> int:
     """A command's exit status as `sys.exit` makes it of `code`."""
     return code if isinstance(code, int) else 0 if code is None else 1
@@ -273,8 +283,7 @@ class _Request:
         saved_env, saved_cwd = dict(os.environ), os.getcwd()
         code = 1
         try:
-            os.environ.clear()
-            os.environ.update(self.request["env"])
+            _set_environment(self.request["env"])
             os.chdir(self.request["cwd"])
             threading.Thread(target=self._watch, daemon=True).start()
             tty = self.request.get("tty", {})
@@ -294,8 +303,7 @@ class _Request:
             code = 130
         finally:
             self.ended.set()
-            os.environ.clear()
-            os.environ.update(saved_env)
+            _set_environment(saved_env)
             os.chdir(saved_cwd)
         with contextlib.suppress(OSError):
             _send(self.connection, {"exit": code})

@@ -81,6 +81,20 @@ def test_later_commands_are_answered_by_the_same_server(served):
     assert after[0]["served"] == before[0]["served"] + 1
 
 
+def test_commands_started_together_start_one_server(tmp_path):
+    env = environment(tmp_path)
+    callers = [subprocess.Popen([sys.executable, "-m", "diffwheel", *POINT, "--json"], env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(3)]
+    outputs = [caller.communicate(timeout=120) for caller in callers]
+    try:
+        assert [caller.returncode for caller in callers] == [0, 0, 0]
+        assert len({out for out, _ in outputs}) == 1 and all("warning: the background" not in e for _, e in outputs)
+        (server,) = status(env)
+        assert server["served"] == 3
+    finally:
+        run(["server", "stop"], env, timeout=60)
+
+
 def test_a_killed_server_is_replaced_and_the_answer_is_the_same(served):
     _, env = served
     first = run(POINT + ["--json"], env)
