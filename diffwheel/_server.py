@@ -86,7 +86,9 @@ def socket_path() -> Path | None:
     if _off() or cache is None or not hasattr(socket, "AF_UNIX") or (folder := _folder()) is None:
         return None
     startup = sorted((k, v) for k, v in os.environ.items() if k.startswith(_STARTUP_PREFIXES) and k != SERVER_ENV)
-    configuration = _digest((sys.executable, code_fingerprint(), startup))
+    umask = os.umask(0o077)  # a process's umask is read by setting it; the server's makes its files
+    os.umask(umask)
+    configuration = _digest((sys.executable, code_fingerprint(), startup, umask))
     path = folder / f"{_cache_prefix(cache)}-{configuration}.sock"
     return path if len(os.fsencode(path)) <= _MAX_SOCKET_PATH else None
 
@@ -184,6 +186,10 @@ def run_served(argv: list) -> int | None:
     """Run the command `argv` on this configuration's server (started if need be) and
     return its exit status; None where no server serves it, and the caller runs it."""
     path = socket_path() if argv[:1] and argv[0] in SERVED else None
+    try:
+        cwd = os.getcwd()
+    except OSError:  # a removed working directory: the command here says what it makes of it
+        return None
     if path is None:
         return None
     connection = _connect(path) or _start(path)
@@ -192,7 +198,7 @@ def run_served(argv: list) -> int | None:
     answered = False
     with connection:
         try:
-            _send(connection, {"argv": argv, "cwd": os.getcwd(), "env": _environment(),
+            _send(connection, {"argv": argv, "cwd": cwd, "env": _environment(),
                                "tty": {"out": sys.stdout.isatty(), "err": sys.stderr.isatty()}})
             while (message := _receive(connection)) is not None:
                 if "exit" in message:
@@ -280,7 +286,7 @@ class _Request:
             os._exit(130)
 
     def run(self, command) -> None:
-        saved_env, saved_cwd = dict(os.environ), os.getcwd()
+        saved_env = dict(os.environ)
         code = 1
         try:
             _set_environment(self.request["env"])
@@ -304,7 +310,7 @@ class _Request:
         finally:
             self.ended.set()
             _set_environment(saved_env)
-            os.chdir(saved_cwd)
+            os.chdir("/")  # between commands: a folder that cannot be removed from under it
         with contextlib.suppress(OSError):
             _send(self.connection, {"exit": code})
         # Wakes the watcher before the socket closes: its descriptor may be reused.
@@ -327,6 +333,7 @@ def serve(path: Path, idle_seconds: float = IDLE_SECONDS, command=None) -> None:
     if command is None:
         from ._entry import run_here as command  # imports JAX and the model: what the server is for
 
+    os.chdir("/")
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     listener.bind(os.fspath(path))
     listener.listen(16)

@@ -66,8 +66,10 @@ def test_a_served_command_prints_what_it_prints_in_its_own_process(served, tmp_p
     assert run(POINT[:-2] + ["--slip", "1.5"], env).returncode == 2
     assert status(own) == []  # DIFFWHEEL_SERVER=off starts none
     # Relative paths are the caller's: the server works in the caller's directory.
-    missing = run(POINT + ["--soil", "no-such-soil.toml"], env, cwd=tmp_path)
-    assert missing.returncode == 2 and "no-such-soil.toml" in missing.stderr
+    (tmp_path / "soft.toml").write_text('preset = "liu2012"\nK = 0.02\n')
+    soft = POINT + ["--json", "--soil", "soft.toml"]
+    here, there = run(soft, own, cwd=tmp_path), run(soft, env, cwd=tmp_path)
+    assert there.returncode == 0 and there.stdout == here.stdout
 
 
 def test_later_commands_are_answered_by_the_same_server(served):
