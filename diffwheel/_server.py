@@ -10,8 +10,8 @@ environment, and prints what it answers, byte for byte what the command prints r
 A server serves one configuration: the interpreter, the code's fingerprint, the cache
 directory and the environment variables read when JAX starts (its socket's name is
 their hash), so that no answer comes from other code or settings. It runs one command at
-a time, stops a command whose caller is interrupted, and exits after `IDLE_SECONDS`
-without a request. `DIFFWHEEL_SERVER=off` runs every command in its own process;
+a time; a command whose caller is interrupted is stopped and the server exits with it.
+It exits after `IDLE_SECONDS` without a request. `DIFFWHEEL_SERVER=off` runs every command in its own process;
 without a cache directory (`DIFFWHEEL_CACHE_DIR=""`) there is no server either. A server
 that cannot start or dies costs one warning line and the command runs here.
 
@@ -192,12 +192,12 @@ def run_served(argv: list) -> int | None:
         return None
     if path is None:
         return None
-    connection = _connect(path) or _start(path)
-    if connection is None:
-        return None
     answered = False
-    with connection:
-        try:
+    try:
+        connection = _connect(path) or _start(path)
+        if connection is None:
+            return None
+        with connection:
             _send(connection, {"argv": argv, "cwd": cwd, "env": _environment(),
                                "tty": {"out": sys.stdout.isatty(), "err": sys.stderr.isatty()}})
             while (message := _receive(connection)) is not None:
@@ -210,11 +210,11 @@ def run_served(argv: list) -> int | None:
                     stream.flush()
                 except BrokenPipeError:  # e.g. `| head`: as a command run here, a success
                     return 0
-        except KeyboardInterrupt:
-            print("diffwheel: interrupted", file=sys.stderr)
-            return 130
-        except OSError:
-            pass
+    except KeyboardInterrupt:  # while the server starts or answers
+        print("diffwheel: interrupted", file=sys.stderr)
+        return 130
+    except OSError:
+        pass
     if answered:
         print("diffwheel: error: the background server stopped during the command; run it again "
               f"(or set {SERVER_ENV}=off)", file=sys.stderr)
@@ -267,6 +267,7 @@ class _Request:
     def __init__(self, connection: socket.socket, request: dict):
         self.connection, self.request = connection, request
         self.lock, self.running, self.ended = threading.Lock(), True, threading.Event()
+        self.interrupted = False
 
     def _watch(self):
         # The client sends nothing after its request: anything read ends it.
@@ -279,9 +280,10 @@ class _Request:
         with self.lock:
             if not self.running:
                 return
+            self.interrupted = True
             _thread.interrupt_main()
         # An interrupt reaches Python code only: a command inside a long compilation is
-        # ended with the server, so that the next command does not wait for it.
+        # ended with the server at once, so that the next command does not wait for it.
         if not self.ended.wait(_GRACE_SECONDS):
             os._exit(130)
 
@@ -331,7 +333,8 @@ def serve(path: Path, idle_seconds: float = IDLE_SECONDS, command=None) -> None:
     client asks the server to stop, or the socket or the cache directory is removed;
     `command(argv)` runs one (default: the command line's)."""
     if command is None:
-        from ._entry import run_here as command  # imports JAX and the model: what the server is for
+        from . import cli  # noqa: F401  (JAX and the model, before the first command: what the server is for)
+        from ._entry import run_here as command
 
     os.chdir("/")
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -360,8 +363,13 @@ def serve(path: Path, idle_seconds: float = IDLE_SECONDS, command=None) -> None:
                         if request["control"] == "stop":
                             return
                         continue
-                    _Request(connection, request).run(command)
+                    answer = _Request(connection, request)
+                    answer.run(command)
                     served += 1
+                    # An interrupt may have landed anywhere, an import half done among
+                    # others: the next command gets a new server.
+                    if answer.interrupted:
+                        return
                 except KeyboardInterrupt:  # an interrupt meant for a command that had just ended
                     pass
                 except OSError:

@@ -117,10 +117,11 @@ def test_an_interrupted_command_exits_130_and_the_next_one_is_answered(served):
     caller.send_signal(signal.SIGINT)
     out, err = caller.communicate(timeout=30)
     assert caller.returncode == 130 and err.splitlines()[-1] == "diffwheel: interrupted"
-    # The interrupted command is ended (with its server, if inside a compilation) within
-    # seconds: the server answers, or is gone, long before the solver would have compiled.
-    status(env, timeout=10)
+    # The interrupted command is ended, and its server with it, within seconds: long
+    # before the solver would have compiled. The next command starts a new server.
+    assert status(env, timeout=10) == []
     assert run(POINT + ["--json"], env, timeout=60).returncode == 0
+    assert len(status(env)) == 1
 
 
 def test_a_server_whose_cache_directory_is_removed_exits(tmp_path):
@@ -158,14 +159,10 @@ def test_a_command_whose_caller_goes_is_ended(tmp_path, where):
         _server._send(caller, {"argv": ["evaluate"], "cwd": str(tmp_path), "env": dict(os.environ)})
         time.sleep(0.5)
         caller.close()  # as a client interrupted by Ctrl-C
-        if where == "python":  # interrupted: the server goes on and answers
-            again = socket.socket(socket.AF_UNIX)
-            again.settimeout(10)
-            again.connect(str(path))
-            _server._send(again, {"control": "status"})
-            assert _server._receive(again)["served"] == 1
-        else:  # beyond an interrupt's reach: the server ends with it
-            assert server.wait(timeout=10) == 130
+        # Interrupted, the command ends and the server after it; beyond an interrupt's
+        # reach, the server ends with it.
+        assert server.wait(timeout=10) == (0 if where == "python" else 130)
+        assert not path.exists() if where == "python" else True
     finally:
         server.kill()
         server.wait()
