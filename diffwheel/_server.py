@@ -8,12 +8,13 @@ it) and every later one sends it the command line, the working directory and the
 environment, and prints what it answers, byte for byte what the command prints run here.
 
 A server serves one configuration: the interpreter, the code's fingerprint, the cache
-directory and the environment variables read when JAX starts (its socket's name is
-their hash), so that no answer comes from other code or settings. It runs one command at
-a time; a command whose caller is interrupted is stopped and the server exits with it.
-It exits after `IDLE_SECONDS` without a request. `DIFFWHEEL_SERVER=off` runs every command in its own process;
-without a cache directory (`DIFFWHEEL_CACHE_DIR=""`) there is no server either. A server
-that cannot start or dies costs one warning line and the command runs here.
+directory, the umask and the environment variables read as JAX starts (its socket's
+name is their hash), so that no answer comes from other code or settings. It runs one
+command at a time; a command whose caller is interrupted is stopped and the server exits
+with it. It exits after `IDLE_SECONDS` without a request. `DIFFWHEEL_SERVER=off` runs
+every command in its own process; without a cache directory (`DIFFWHEEL_CACHE_DIR=""`)
+there is no server either. A server that cannot start or dies costs one warning line and
+the command runs here.
 
 This module imports no JAX: the client side runs before any of it is needed.
 """
