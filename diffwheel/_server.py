@@ -27,6 +27,7 @@ import hashlib
 import io
 import json
 import os
+import signal
 import socket
 import stat
 import struct
@@ -338,6 +339,9 @@ def serve(path: Path, idle_seconds: float = IDLE_SECONDS, command=None) -> None:
         from ._entry import run_here as command
 
     os.chdir("/")
+    # Interrupts are how a command is stopped; a server started from a background job
+    # inherits SIGINT ignored, which would leave `interrupt_main` nothing to raise.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     listener.bind(os.fspath(path))
     listener.listen(16)

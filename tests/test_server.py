@@ -111,8 +111,10 @@ def test_a_killed_server_is_replaced_and_the_answer_is_the_same(served):
 def test_an_interrupted_command_exits_130_and_the_next_one_is_answered(served):
     _, env = served
     run(POINT, env)
+    # SIGINT as a terminal's command has it (a test run from a background job ignores it).
     caller = subprocess.Popen([sys.executable, "-m", "diffwheel", *DESIGN], env=env, text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(3.0)  # the server is compiling the solver
     caller.send_signal(signal.SIGINT)
     out, err = caller.communicate(timeout=30)
