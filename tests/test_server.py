@@ -111,10 +111,11 @@ def test_a_killed_server_is_replaced_and_the_answer_is_the_same(served):
 def test_an_interrupted_command_exits_130_and_the_next_one_is_answered(served):
     _, env = served
     run(POINT, env)
-    # SIGINT as a terminal's command has it (a test run from a background job ignores it).
-    caller = subprocess.Popen([sys.executable, "-m", "diffwheel", *DESIGN], env=env, text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # SIGINT handled as in a terminal's command (a test run from a background job ignores it).
+    as_in_a_terminal = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                        "sys.argv[0] = 'diffwheel'; runpy.run_module('diffwheel', run_name='__main__')")
+    caller = subprocess.Popen([sys.executable, "-c", as_in_a_terminal, *DESIGN], env=env, text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     time.sleep(3.0)  # the server is compiling the solver
     caller.send_signal(signal.SIGINT)
     out, err = caller.communicate(timeout=30)
