@@ -312,7 +312,8 @@ def fit_seconds(repeats: int = 3) -> dict:
     `scipy.optimize.least_squares` (MINPACK's Levenberg–Marquardt, 2-point finite
     differences) on `tests/reference.py` in the same coordinates (ln of each parameter),
     same start, same data, same tolerances; then `diffwheel fit` on the same CSV file as
-    whole processes: an empty compilation cache, warm, and warm with `--out` (the figure).
+    whole processes, as a user runs them (through the resident server the first starts):
+    an empty compilation cache, warm, and warm with `--out` (the figure).
     """
     from scipy.optimize import least_squares
 
@@ -356,6 +357,7 @@ def fit_seconds(repeats: int = 3) -> dict:
         warm = min(_wall(cli, env) for _ in range(repeats))
         _wall(cli + ["--out", f"{folder}/out"], env)
         warm_out = min(_wall(cli + ["--out", f"{folder}/out", "--overwrite"], env) for _ in range(repeats))
+        subprocess.run([sys.executable, "-m", "diffwheel", "server", "stop"], env=env, check=True, capture_output=True)
     return {"date": time.strftime("%Y-%m-%d %H:%M"),
             "load_average_1min": {"at_start": load_before, "at_end": os.getloadavg()[0]}, "parameters": list(keys), "measurements": int(observed.size),
             "diffwheel_seconds_after_compilation": ours, "diffwheel_iterations": result.iterations,

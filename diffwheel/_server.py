@@ -40,8 +40,9 @@ from ._host import cache_directory, code_fingerprint
 
 SERVER_ENV = "DIFFWHEEL_SERVER"
 # The commands a server answers: quick ones that print an answer. A sweep (its own Dask
-# cluster and resumable store) and `reproduce` (a minute of files) run in their own process.
-SERVED = ("evaluate", "sensitivity", "optimise", "soils")
+# cluster and resumable store), `reproduce` (a minute of files) and the rover's design
+# and Pareto front (minutes of solving) run in their own process.
+SERVED = ("evaluate", "sensitivity", "optimise", "fit", "soils")
 IDLE_SECONDS = 900.0
 _GRACE_SECONDS = 2.0  # how long an interrupted command has to end
 _LOOK_SECONDS = 5.0  # how often an idle server looks whether its socket is still there
@@ -413,8 +414,11 @@ def control(args) -> int:
         if connection is None:
             continue
         with connection:
-            _send(connection, {"control": args.action})
-            answer = _receive(connection)
+            try:
+                _send(connection, {"control": args.action})
+                answer = _receive(connection)
+            except OSError:  # a server that exits as it is asked (an interrupted command's)
+                answer = None
         if answer is not None:
             answers.append({"socket": os.fspath(path), **answer})
     if args.json:

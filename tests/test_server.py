@@ -72,6 +72,24 @@ def test_a_served_command_prints_what_it_prints_in_its_own_process(served, tmp_p
     assert there.returncode == 0 and there.stdout == here.stdout
 
 
+def test_a_served_fit_writes_what_it_writes_in_its_own_process(served, tmp_path):
+    import fit_data as fd
+
+    cache, env = served
+    args = ["fit", "tests.csv", "--fit", "n,K", "--starts", "4", "--json", "--out", "calibrated"]
+    runs = {}
+    for name, where in (("own", environment(cache, served=False)), ("served", env)):  # the cache, compiled once
+        (tmp_path / name).mkdir()
+        measured = fd.noisy(fd.series(wheels=fd.WHEELS[:1], loads=fd.LOADS[:1]), 3, with_sd=True)
+        fd.write_csv(tmp_path / name / "tests.csv", measured)
+        out = run(args, where, cwd=tmp_path / name)
+        runs[name] = (out.returncode, out.stdout, out.stderr,
+                      {f.name: f.read_bytes() for f in (tmp_path / name / "calibrated").iterdir()})
+    assert runs["served"][0] == 0, runs["served"][2]
+    assert runs["served"] == runs["own"]
+    assert {"soil.toml", "fit.json", "REPORT.md", "fit.png"} <= set(runs["served"][3])
+
+
 def test_later_commands_are_answered_by_the_same_server(served):
     _, env = served
     run(POINT, env)
