@@ -13,10 +13,10 @@ skip (it warns and compiles).
 from __future__ import annotations
 
 import os
-import sys
 
 import jax
 
+from ._entry import warn
 from ._host import CACHE_ENV, cache_directory
 
 jax.config.update("jax_enable_x64", True)
@@ -48,8 +48,8 @@ def _enable_cache() -> None:
         return
     why = _usable(path)
     if why is not None:
-        print(f"diffwheel: warning: compilation cache {path} is not usable ({why}); compiling every time "
-              f"(set {CACHE_ENV} to another folder, or to '' to switch the cache off)", file=sys.stderr)
+        warn(f"compilation cache {path} is not usable ({why}); compiling every time "
+             f"(set {CACHE_ENV} to another folder, or to '' to switch the cache off)")
         return
     jax.config.update("jax_compilation_cache_dir", path)
     enabled_directory = path

@@ -36,6 +36,7 @@ import threading
 import time
 from pathlib import Path
 
+from ._entry import warn
 from ._host import cache_directory, code_fingerprint
 
 SERVER_ENV = "DIFFWHEEL_SERVER"
@@ -127,10 +128,6 @@ def _connect(path: Path) -> socket.socket | None:
     return connection
 
 
-def _warn(message: str) -> None:
-    print(f"diffwheel: warning: {message}", file=sys.stderr)
-
-
 @contextlib.contextmanager
 def _starting(path: Path):
     """Hold the lock of starting `path`'s server: one client starts it, the others wait."""
@@ -170,9 +167,9 @@ def _start(path: Path) -> socket.socket | None:
                 time.sleep(0.01)
             server.kill()
     except OSError as err:
-        _warn(f"the background server could not start ({err.strerror or err}); running here")
+        warn(f"the background server could not start ({err.strerror or err}); running here")
         return None
-    _warn(f"the background server did not start (its log: {log}); running here")
+    warn(f"the background server did not start (its log: {log}); running here")
     return None
 
 
@@ -222,7 +219,7 @@ def run_served(argv: list) -> int | None:
         print("diffwheel: error: the background server stopped during the command; run it again "
               f"(or set {SERVER_ENV}=off)", file=sys.stderr)
         return 1
-    _warn("the background server stopped; running here")
+    warn("the background server stopped; running here")
     return None
 
 
@@ -423,9 +420,10 @@ def control(args) -> int:
             answers.append({"socket": os.fspath(path), **answer})
     if args.json:
         print(json.dumps(answers, indent=2))
-    elif not answers:
+        return 0
+    if not answers:
         print("no server running" + ("" if cache is None else f" for the cache {cache}"))
-    for answer in [] if args.json else answers:
+    for answer in answers:
         since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(answer["started"]))
         verb = "stopped" if args.action == "stop" else "running"
         print(f"{verb}: pid {answer['pid']}, started {since}, {answer['served']} command(s) served ({answer['socket']})")

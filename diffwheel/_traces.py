@@ -23,7 +23,6 @@ import hashlib
 import inspect
 import os
 import pickle
-import sys
 import tempfile
 from pathlib import Path
 
@@ -32,6 +31,7 @@ import numpy as np
 from jax import export
 
 from . import _jax
+from ._entry import warn
 from ._host import code_fingerprint
 
 _SUFFIX = ".trace"
@@ -89,10 +89,6 @@ def _key(name: str, tree, paths, signature) -> str:
     return hashlib.sha256((code_fingerprint() + described).encode()).hexdigest()
 
 
-def _warn(message: str) -> None:
-    print(f"diffwheel: warning: {message}", file=sys.stderr)
-
-
 class TracedFunction:
     """`fun` run through stored traces at concrete inputs, and through `fallback` (its
     `jax.jit`) under an outer transformation or where no trace can be stored.
@@ -143,7 +139,7 @@ class TracedFunction:
                 return _Entry(self.fun.__name__, export.deserialize(bytearray(stored["program"])), stored["skeleton"],
                               self.compiler_options)
             except Exception as err:  # a damaged or foreign file: trace again, and replace it
-                _warn(f"stored trace {path} is not usable ({type(err).__name__}); tracing again")
+                warn(f"stored trace {path} is not usable ({type(err).__name__}); tracing again")
         fun, out_trees = self.fun, []
 
         def flat(*leaves):
@@ -173,6 +169,6 @@ def _store(path: Path, entry: dict) -> None:
             f.write(pickle.dumps(entry))
         os.replace(temporary, path)
     except OSError as err:
-        _warn(f"cannot store a trace in {path.parent} ({err.strerror or err}); the next process traces again")
+        warn(f"cannot store a trace in {path.parent} ({err.strerror or err}); the next process traces again")
         if temporary is not None:
             Path(temporary).unlink(missing_ok=True)

@@ -183,7 +183,8 @@ def test_a_command_whose_caller_goes_is_ended(tmp_path, where):
         # Interrupted, the command ends and the server after it; beyond an interrupt's
         # reach, the server ends with it.
         assert server.wait(timeout=10) == (0 if where == "python" else 130)
-        assert not path.exists() if where == "python" else True
+        if where == "python":
+            assert not path.exists()
     finally:
         server.kill()
         server.wait()
