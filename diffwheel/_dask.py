@@ -111,9 +111,10 @@ def client(workers: int, scheduler=None):
         return
     # No dashboard; the scheduler's HTTP server (health, metrics) on a free port rather than
     # 8787, which another cluster may hold.
-    with dask.config.set(_LOCAL_CONFIG), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                    dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                    silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
+    local_settings = dask.config.set(_LOCAL_CONFIG)
+    with local_settings, LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                      dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                      silence_logs=logging.ERROR, env=_worker_environment()) as cluster, \
             Client(cluster, set_as_default=False) as local:
         local.register_plugin(_LocalWorker(usable_cores()))
         yield local
