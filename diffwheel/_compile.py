@@ -2,9 +2,18 @@
 
 XLA:CPU hands some fused reductions to YNNPACK ("ynn" fusions). For the float64 rim
 integrals its kernels are slower than XLA's own loops, so they are switched off
-(docs/performance.md has the measurement). The option is passed
-per compilation (`compiler_options`), so nothing else in the user's process changes; a
-jaxlib that does not know it compiles without it.
+(docs/performance.md has the measurement).
+
+A program of one operating point (`jit(..., one_point=True)`: `dw.evaluate`, the
+sensitivity Jacobian) is compiled for a short compilation (`_ONE_POINT`): XLA's
+elemental emitter in place of its MLIR fusion emitters, LLVM's quick code generation,
+in two parts at once. The fusion emitters vectorise a fused loop over a batch, which is
+what a sweep's throughput rests on, and LLVM's optimisations make its inner loops fast;
+one point has no batch, runs in well under a millisecond either way, and its answer
+waits on the compilation, a third as long so (docs/performance.md).
+
+The options are passed per compilation (`compiler_options`), so nothing else in the
+user's process changes; a jaxlib that does not know one compiles without it.
 """
 
 from __future__ import annotations
@@ -18,39 +27,53 @@ from . import _jax  # noqa: F401  (float64 and the compilation cache, before any
 from ._traces import TracedFunction, storable
 
 _NO_YNN = {"xla_cpu_experimental_ynn_fusion_type": ""}
+_ONE_POINT = {"xla_cpu_use_fusion_emitters": False, "xla_backend_optimization_level": 0,
+              "xla_cpu_parallel_codegen_split_count": 2}
 
 
 @functools.cache
-def compiler_options() -> dict:
-    """The options `jit` passes: `_NO_YNN` if this jaxlib accepts it, else none."""
+def _accepted(options: frozenset) -> bool:
+    """Whether this jaxlib's XLA compiles with `options` (pairs of name and value)."""
     try:
-        jax.jit(jnp.negative, compiler_options=_NO_YNN).lower(1.0).compile()
-    except Exception:  # an older or newer XLA without the flag
-        return {}
-    return dict(_NO_YNN)
+        jax.jit(jnp.negative, compiler_options=dict(options)).lower(1.0).compile()
+    except Exception:  # an older or newer XLA without one of the flags
+        return False
+    return True
 
 
-def jit(fun=None, **kwargs):
-    """`jax.jit(fun, **kwargs)` compiled with `compiler_options()`; usable as a decorator,
-    with or without arguments. For diffwheel's own functions (static arguments by name
-    only), a call at concrete inputs runs the program traced once and stored on disk
-    (`_traces`), so that a new process does not trace the model again.
+def compiler_options(one_point: bool = False) -> dict:
+    """The options `jit` passes: `_NO_YNN`, and `_ONE_POINT` for a program of one point,
+    each if this jaxlib accepts it (one probe compilation when it accepts them all)."""
+    wanted = {**_NO_YNN, **(_ONE_POINT if one_point else {})}
+    if _accepted(frozenset(wanted.items())):
+        return wanted
+    return {k: v for k, v in wanted.items() if _accepted(frozenset({(k, v)}))}
+
+
+def jit(fun=None, *, one_point: bool = False, **kwargs):
+    """`jax.jit(fun, **kwargs)` compiled with `compiler_options(one_point)`; usable as a
+    decorator, with or without arguments; `one_point=True` for a program of one
+    operating point, whose time is its compilation's. For diffwheel's own functions
+    (static arguments by name only), a call at concrete inputs runs the program traced
+    once and stored on disk (`_traces`), so that a new process does not trace the model
+    again.
 
     The `jax.jit` object is made at the first call, not here: probing the options starts
     the JAX backend, which must wait until the user has chosen devices (`XLA_FLAGS`).
     """
     if fun is None:
-        return functools.partial(jit, **kwargs)
+        return functools.partial(jit, one_point=one_point, **kwargs)
     compiled = None
 
     @functools.wraps(fun)
     def call(*args, **kw):
         nonlocal compiled
         if compiled is None:
-            jitted = jax.jit(fun, compiler_options=compiler_options(), **kwargs)
+            options = compiler_options(one_point)
+            jitted = jax.jit(fun, compiler_options=options, **kwargs)
             storable_here = storable(fun) and set(kwargs) <= {"static_argnames"}
             static = kwargs.get("static_argnames", ())
-            compiled = (TracedFunction(fun, jitted, compiler_options(), (static,) if isinstance(static, str) else static)
+            compiled = (TracedFunction(fun, jitted, options, (static,) if isinstance(static, str) else static)
                         if storable_here else jitted)
         return compiled(*args, **kw)
 

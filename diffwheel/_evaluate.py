@@ -106,8 +106,8 @@ def _model(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options, slip_ang
 
 
 # Compiled once per set of static options and shared by every concrete call.
-_model_jit = jit(_model)
-_capacity_jit = jit(load_capacity)
+_model_jit = jit(_model, one_point=True)
+_capacity_jit = jit(load_capacity, one_point=True)
 
 
 def _concrete_point(*values) -> bool:

@@ -59,7 +59,7 @@ def _outputs(x, soil: Soil, options: Options, keys: tuple):
     return jnp.stack([values[k] for k in outputs]), perf.status
 
 
-@functools.partial(jit, static_argnums=3)
+@functools.partial(jit, static_argnums=3, one_point=True)
 def _jacobian(x, soil, options, keys):
     # Reverse mode: one output cotangent per output instead of one tangent per input.
     values, status = _outputs(x, soil, options, keys)
