@@ -8,6 +8,7 @@ through the iterations.
 from __future__ import annotations
 
 import enum
+import functools
 
 import equinox as eqx
 import jax
@@ -146,6 +147,10 @@ def grouser_terms(cos_theta, theta_f, wheel: Wheel, soil: Soil):
     return relative, thrust, 1.0 + 0.5 * relative
 
 
+# Jitted although it is called inside other jitted functions: the entry-angle solve
+# evaluates it six times, and a jitted function is traced (and lowered) once for each
+# rule size and reused at the others; XLA inlines it, so the program is the same.
+@functools.partial(jax.jit, static_argnames="nodes")
 def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nodes: int | None = None):
     """The three rim integrals of the rolling wheel (Eqs. 8–10), for scalar inputs.
 

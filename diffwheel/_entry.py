@@ -67,6 +67,25 @@ def warning_line(message, category, filename, lineno, file=None, line=None):
     warn(text)
 
 
+def import_model():
+    """`diffwheel.cli` (JAX and the model) imported, and its `main`.
+
+    The imports make hundreds of thousands of objects and free almost none: the cyclic
+    garbage collector is off while they run, and what they made is frozen out of every
+    later collection (`gc.freeze`), which the traces of the model would otherwise walk.
+    """
+    import gc
+
+    if "diffwheel.cli" not in sys.modules:
+        gc.disable()
+        try:
+            from . import cli  # noqa: F401
+        finally:
+            gc.freeze()
+            gc.enable()
+    return sys.modules["diffwheel.cli"].main
+
+
 def run_here(argv: list) -> int:
     """Run the command `argv` in this process."""
     import warnings
@@ -74,9 +93,7 @@ def run_here(argv: list) -> int:
     _said.clear()  # once a command, in a server as in a process of its own
     # Before the command's modules load: their first compilations may warn already.
     warnings.showwarning = warning_line
-    from .cli import main as run
-
-    return run(argv)
+    return import_model()(argv)
 
 
 def main(argv=None) -> int:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import importlib.metadata
 import importlib.util
 import os
 from pathlib import Path
@@ -28,6 +27,25 @@ def cache_directory() -> str | None:
     return os.path.join(platformdirs.user_cache_dir("diffwheel"), "jax")
 
 
+def _installed_version(package: str) -> str:
+    """`package`'s version, from the name of its `.dist-info` folder beside it: neither the
+    package nor `importlib.metadata` is imported, which would cost a served command more
+    than its answer. A package installed without one is asked through `importlib.metadata`."""
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        return "none"
+    folder = Path(next(iter(spec.submodule_search_locations))).parent
+    found = sorted(info.name for info in folder.glob(f"{package}-*.dist-info"))
+    if len(found) == 1:
+        return found[0].removesuffix(".dist-info").removeprefix(f"{package}-")
+    from importlib import metadata
+
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "none"
+
+
 @functools.cache
 def code_fingerprint() -> str:
     """Hash of the source of diffwheel (with `diffwheel.optim`) and the versions of the
@@ -35,10 +53,7 @@ def code_fingerprint() -> str:
     taken for this code's."""
     digest = hashlib.sha256()
     for package in _TRACED_PACKAGES:
-        try:
-            digest.update(f"{package}={importlib.metadata.version(package)};".encode())
-        except importlib.metadata.PackageNotFoundError:
-            digest.update(f"{package}=none;".encode())
+        digest.update(f"{package}={_installed_version(package)};".encode())
     folders = [Path(__file__).parent]
     optim = importlib.util.find_spec("diffwheel.optim")
     if optim is not None and optim.origin is not None:
