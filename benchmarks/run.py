@@ -44,6 +44,8 @@ os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.
 os.environ["DIFFWHEEL_CACHE_DIR"] = ""
 
 import argparse  # noqa: E402
+import compileall  # noqa: E402
+import importlib.util  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import subprocess  # noqa: E402
@@ -394,6 +396,11 @@ def startup_seconds(repeats: int = 3) -> dict:
     scipy_point = (f"import sys; sys.path.insert(0, {str(HERE.parent / 'tests')!r}); import numpy as np, reference; "
                    "reference.indices(0.3, 0.15, 49.0, 0.3, np.radians(25.0), reference.SOIL_TABLE1)")
     cli = [sys.executable, "-m", "diffwheel"]
+    # The bytecode of diffwheel's modules written first, as an installed package has it
+    # (pip writes it at install, Python at a first import unless PYTHONDONTWRITEBYTECODE
+    # is set): the times are those of an installation, not of Python compiling our source.
+    for package in ("diffwheel", "diffwheel.optim"):
+        compileall.compile_dir(Path(importlib.util.find_spec(package).origin).parent, quiet=1)
 
     def quick_commands(env):
         cold = _wall(cli + ["evaluate", *point], env)

@@ -320,13 +320,16 @@ def _secant_solve(params):
     lo, hi = jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE)
     g, _ = evaluate(x, _COARSE_NODES)
     lo, hi = bracket(x, g, lo, hi)
-    slope = power_law_slope
-    for _ in range(_COARSE_STEPS):
+
+    def coarse_step(_, state):
+        x, g, slope, lo, hi = state
         x_new = step(x, g, slope, lo, hi)
         g_new, _ = evaluate(x_new, _COARSE_NODES)
-        lo, hi = bracket(x_new, g_new, lo, hi)
-        slope = secant(x, g, x_new, g_new, slope)
-        x, g = x_new, g_new
+        return (x_new, g_new, secant(x, g, x_new, g_new, slope), *bracket(x_new, g_new, lo, hi))
+
+    # A loop rather than unrolled steps: one copy of the coarse rule in the program,
+    # which compiles in less time.
+    x, g, slope, lo, hi = jax.lax.fori_loop(0, _COARSE_STEPS, coarse_step, (x, g, power_law_slope, lo, hi))
 
     def unfinished(state):
         x, g, *_, k = state

@@ -72,7 +72,7 @@ def require_one_point(**inputs) -> None:
         fields = ({f: getattr(value, f) for f in value.__dataclass_fields__} if isinstance(value, eqx.Module)
                   else {"": value})
         for field, leaf in fields.items():
-            shape = next((jnp.shape(x) for x in jax.tree.leaves(leaf) if jnp.shape(x)), ())
+            shape = next((s for x in jax.tree.leaves(leaf) if (s := np.shape(x))), ())
             if shape:
                 label = f"{name}.{field}" if field else name
                 raise ParameterError(

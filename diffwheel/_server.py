@@ -333,7 +333,8 @@ def serve(path: Path, idle_seconds: float = IDLE_SECONDS, command=None) -> None:
     client asks the server to stop, or the socket or the cache directory is removed;
     `command(argv)` runs one (default: the command line's)."""
     if command is None:
-        from ._entry import import_model, run_here as command
+        from ._entry import import_model
+        from ._entry import run_here as command
 
         import_model()  # JAX and the model, before the first command: what the server is for
 
