@@ -383,7 +383,8 @@ def startup_seconds(repeats: int = 3) -> dict:
     """Wall time of whole command-line processes, as a user meets them: `diffwheel evaluate`
     of one point with an empty compilation cache (cold) and again (warm), `optimise` and
     `reproduce` warm, against the SciPy reference answering one point as a process; and one
-    `dw.evaluate` call in this process after the first. Best of `repeats` for the warm ones.
+    `dw.evaluate` call in this process after the first. Best of `repeats` (the cold call:
+    of `repeats` new caches), as for the SciPy process.
 
     The quick commands as a user runs them, through the resident server the first of
     them starts (`diffwheel server`), and each in a process of its own
@@ -402,8 +403,19 @@ def startup_seconds(repeats: int = 3) -> dict:
     for package in ("diffwheel", "diffwheel.optim"):
         compileall.compile_dir(Path(importlib.util.find_spec(package).origin).parent, quiet=1)
 
+    def first_call(env):
+        """Best of `repeats` first calls, each with a new empty cache (and its own server)."""
+        seconds = []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as empty:
+                fresh = dict(env, DIFFWHEEL_CACHE_DIR=empty)
+                seconds.append(_wall(cli + ["evaluate", *point], fresh))
+                subprocess.run(cli + ["server", "stop"], env=fresh, check=True, capture_output=True)
+        return min(seconds)
+
     def quick_commands(env):
-        cold = _wall(cli + ["evaluate", *point], env)
+        cold = first_call(env)
+        _wall(cli + ["evaluate", *point], env)
         warm = min(_wall(cli + ["evaluate", *point], env) for _ in range(repeats))
         _wall(cli + ["optimise", *design], env)
         return {"evaluate_cold": cold, "evaluate_warm": warm,

@@ -66,11 +66,12 @@ def reference_outputs(row, pressure="bekker", bulldozing=True) -> np.ndarray:
     return np.array([values[k] for k in OUTPUTS])
 
 
-def model_vector(x, options: dw.Options):
-    """The model at one point as a vector function of INPUTS: (OUTPUTS vector, status)."""
+def model_vector(x, options: dw.Options, throw: bool = False):
+    """The model at one point as a vector function of INPUTS: (OUTPUTS vector, status).
+    `throw=True` at concrete inputs runs `dw.evaluate`'s compiled one-point program."""
     p = dict(zip(INPUTS, x))
     soil = dw.Soil(**{k: p[k] for k in SOIL_INPUTS})
-    out = dw.evaluate(dw.Wheel(p["diameter"], p["width"]), soil, p["load"], p["slip"], p["yaw"], options, throw=False)
+    out = dw.evaluate(dw.Wheel(p["diameter"], p["width"]), soil, p["load"], p["slip"], p["yaw"], options, throw=throw)
     values = {**out.as_dict(), **out.as_dict()["steering_moment_parts"]}
     return jnp.stack([values[k] for k in OUTPUTS]), out.status
 

@@ -50,6 +50,23 @@ def test_rolling_outputs_match_reference(points, combo):
         assert np.all(err <= tol), dict(zip(ROLLING_OUTPUTS, err / np.abs(want[ROLL])))
 
 
+def test_the_one_point_program_gives_the_batched_programs_outputs(points):
+    """`dw.evaluate` at concrete inputs runs a program compiled for a short compilation
+    (XLA's elemental emitter, no LLVM optimisation: `compiler_options(one_point=True)`);
+    at 40 random points it gives every output of the batched program, compiled as sweeps
+    are, to 1e-12 relative (1e-12 of the output's scale where it crosses zero)."""
+    from diffwheel import _compile
+
+    assert _compile.compiler_options(one_point=True) != _compile.compiler_options()  # else nothing differs here
+    opts = options()
+    values, status = model_batch(points, opts)
+    assert np.all(np.asarray(status) == dw.Status.OK)
+    for row, batched in zip(points, np.asarray(values)):
+        one = np.asarray(model_vector(row, opts, throw=True)[0])
+        err = np.abs(one - batched) / (np.abs(batched) + output_scale(row))
+        assert np.all(err <= 1e-12), dict(zip(OUTPUTS, err))
+
+
 def test_solution_satisfies_load_balance(points):
     opts = options()
     for row in points[:5]:
