@@ -9,8 +9,8 @@ sensitivity Jacobian) is compiled for a short compilation (`_ONE_POINT`): XLA's
 elemental emitter in place of its MLIR fusion emitters, LLVM's quick code generation,
 in two parts at once. The fusion emitters vectorise a fused loop over a batch, which is
 what a sweep's throughput rests on, and LLVM's optimisations make its inner loops fast;
-one point has no batch, runs in well under a millisecond either way, and its answer
-waits on the compilation, a third as long so (docs/performance.md).
+one point has no batch, and its answer waits on the compilation, which these options
+shorten far more than they lengthen the run (docs/performance.md).
 
 The options are passed per compilation (`compiler_options`), so nothing else in the
 user's process changes; a jaxlib that does not know one compiles without it.

@@ -148,8 +148,8 @@ def grouser_terms(cos_theta, theta_f, wheel: Wheel, soil: Soil):
 
 
 # Jitted although it is called inside other jitted functions: the entry-angle solve
-# evaluates it six times, and a jitted function is traced (and lowered) once for each
-# rule size and reused at the others; XLA inlines it, so the program is the same.
+# calls it at four places with two rule sizes, and a jitted function is traced (and
+# lowered) once for each rule size; XLA inlines it, so the program is the same.
 @functools.partial(jax.jit, static_argnames="nodes")
 def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nodes: int | None = None):
     """The three rim integrals of the rolling wheel (Eqs. 8–10), for scalar inputs.

@@ -70,7 +70,7 @@ def warning_line(message, category, filename, lineno, file=None, line=None):
 def import_model():
     """`diffwheel.cli` (JAX and the model) imported, and its `main`.
 
-    The imports make hundreds of thousands of objects and free almost none: the cyclic
+    The imports make over a hundred thousand objects and free almost none: the cyclic
     garbage collector is off while they run, and what they made is frozen out of every
     later collection (`gc.freeze`), which the traces of the model would otherwise walk.
     """
