@@ -32,12 +32,11 @@ def _installed_version(package: str) -> str:
     package nor `importlib.metadata` is imported, which would cost a served command more
     than its answer. A package installed without one is asked through `importlib.metadata`."""
     spec = importlib.util.find_spec(package)
-    if spec is None or not spec.submodule_search_locations:
-        return "none"
-    folder = Path(next(iter(spec.submodule_search_locations))).parent
-    found = sorted(info.name for info in folder.glob(f"{package}-*.dist-info"))
-    if len(found) == 1:
-        return found[0].removesuffix(".dist-info").removeprefix(f"{package}-")
+    if spec is not None and spec.submodule_search_locations:
+        folder = Path(next(iter(spec.submodule_search_locations))).parent
+        found = sorted(info.name for info in folder.glob(f"{package}-*.dist-info"))
+        if len(found) == 1:
+            return found[0].removesuffix(".dist-info").removeprefix(f"{package}-")
     from importlib import metadata
 
     try:
