@@ -116,7 +116,7 @@ def best_time(function, repeat: int = 3) -> float:
 
 
 def rolling_outputs(values, soil, options):
-    out = dw.rolling_performance(dw.Wheel(values["diameter"], values["width"]), soil, values["load"], values["slip"],
+    out = dw.rolling_performance(dw.Wheel(diameter=values["diameter"], width=values["width"]), soil, values["load"], values["slip"],
                                  options, throw=False)
     return {"drawbar_pull": out.drawbar_pull, "torque": out.torque, "sinkage": out.sinkage, "status": out.status}
 
@@ -487,7 +487,7 @@ def startup_seconds(repeats: int = 3) -> dict:
         alone = quick_commands(dict(env, DIFFWHEEL_CACHE_DIR=own, DIFFWHEEL_SERVER="off"))
         _wall(cli + ["reproduce", "--out", f"{out}/r", "--overwrite"], env)
         reproduce_warm = _wall(cli + ["reproduce", "--out", f"{out}/r", "--overwrite"], env)
-    wheel, soil = dw.Wheel(0.3, 0.15), dw.soil_preset()
+    wheel, soil = dw.Wheel(diameter=0.3, width=0.15), dw.soil_preset()
     dw.evaluate(wheel, soil, 49.0, 0.3, 0.4)
     call = best_time(lambda: dw.evaluate(wheel, soil, 49.0, 0.3, 0.4), repeat=50)  # a call is short: many
     return {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average_1min": os.getloadavg()[0],

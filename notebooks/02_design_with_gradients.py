@@ -24,14 +24,14 @@ OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 
 # %%
 soil = dw.soil_preset()
-chi = lambda d, b, i: dw.evaluate(dw.Wheel(d, b), soil, 32.7, i, np.radians(25.0)).chi  # noqa: E731
+chi = lambda d, b, i: dw.evaluate(dw.Wheel(diameter=d, width=b), soil, 32.7, i, np.radians(25.0)).chi  # noqa: E731
 gradient = jax.jit(jax.grad(chi, argnums=(0, 1, 2)))
 print("d chi / d(D, B, i) at the paper's sample III, 20 % slip:", gradient(0.30, 0.15, 0.20))
 
 # %% [markdown]
 # ## A torque-limited design
 #
-# Boxes on D, B and slip; the driving torque may not exceed 1.5 N·m (a motor limit).
+# Boxes on D, B and slip; the driving torque may not exceed 1.5 N m (a motor limit).
 
 # %%
 problem = optim.DesignProblem(load=32.7, diameter_range=(0.2, 0.4), width_range=(0.1, 0.2),

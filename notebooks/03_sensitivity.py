@@ -25,7 +25,7 @@ OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 
 # %%
 soil = dw.soil_preset()
-table = dw.sensitivity(dw.Wheel(0.30, 0.15), soil, 49.0, 0.3, math.radians(25.0))
+table = dw.sensitivity(dw.Wheel(diameter=0.30, width=0.15), soil, 49.0, 0.3, math.radians(25.0))
 for output in ("chi", "drawbar_pull", "sinkage"):
     print(output, [(k, round(e, 3)) for k, e in ranked_inputs(table, output)[:4]])
 sensitivity_report(table, OUT / "sensitivity", "Paper's wheel, W = 49 N, i = 0.3.")

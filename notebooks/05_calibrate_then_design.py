@@ -26,7 +26,7 @@ OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 # ## A test series
 #
 # Synthetic here, so that the truth is known: the Ishigami et al. (2007) lunar simulant,
-# measured with Gaussian noise of 0.5 N, 0.05 N·m and 0.5 mm. A rig's CSV file with the
+# measured with Gaussian noise of 0.5 N, 0.05 N m and 0.5 mm. A rig's CSV file with the
 # same columns goes to `dw.fit` (or `diffwheel fit`) as it is.
 
 # %%
@@ -37,7 +37,7 @@ columns = {k: [] for k in ("diameter", "width", "load", "slip", *noise)}
 for diameter, width in ((0.25, 0.10), (0.30, 0.15)):
     for load in (30.0, 60.0):
         for slip in np.linspace(0.05, 0.6, 6):
-            out = dw.rolling_performance(dw.Wheel(diameter, width), truth, load, slip)
+            out = dw.rolling_performance(dw.Wheel(diameter=diameter, width=width), truth, load, slip)
             for key, value in (("diameter", diameter), ("width", width), ("load", load), ("slip", slip)):
                 columns[key].append(value)
             for key, sd in noise.items():

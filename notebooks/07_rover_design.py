@@ -2,7 +2,7 @@
 # # Designing the wheels of a lunar rover, robust to the soil
 #
 # A 6-wheel, 135 kg rover on the Moon must climb 3° on the `lunar-nominal` soil with
-# motors of 30 N·m per wheel (`examples/lunar_rover.toml`). We size its wheels — diameter,
+# motors of 30 N m per wheel (`examples/lunar_rover.toml`). We size its wheels — diameter,
 # width, grouser height (24 grousers) — and the operating slip for the least energy per
 # metre, first on the nominal soil, then robustly: the soil's friction angle and sinkage
 # exponent are known only to ±2° and ±0.1 (one standard deviation), and the climb must

@@ -80,7 +80,7 @@ prediction.write(OUT / "straight")
 for label, rows in groups:
     r = int(rows[-1])
     x = {k: v[r] for k, v in data.inputs.items()}
-    one = dw.evaluate(dw.Wheel(x["diameter"], x["width"]), fitted.soil, x["load"], x["slip"],
+    one = dw.evaluate(dw.Wheel(diameter=x["diameter"], width=x["width"]), fitted.soil, x["load"], x["slip"],
                       math.radians(dw.DEFAULT_YAW_DEG), fitted.options, slip_angle=math.radians(x["slip_angle_deg"]))
     assert math.isclose(float(one.rolling.lateral_force), prediction.outputs["lateral_force"][r], rel_tol=1e-10, abs_tol=1e-12)
 

@@ -26,17 +26,27 @@ import jax.numpy as jnp
 import numpy as np
 
 import diffwheel as dw
-from diffwheel import Options, ParameterError, Soil, Wheel, jit
-from diffwheel.model._registry import MISSION_CONFIDENCE, MISSION_OBJECTIVES, MISSION_SAMPLES, MISSION_STARTS
+from diffwheel import Options, ParameterError, Quantity, Soil, Wheel, jit
+from diffwheel.model import to_model
 
+from ._defaults import MISSION_CONFIDENCE, MISSION_OBJECTIVES, MISSION_SAMPLES, MISSION_STARTS
 from ._problem import MAX_ENTRY_ANGLE
-from ._rover import Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
+from ._rover import ROVER_QUANTITIES, Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
 from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, augmented_lagrangian, choose_start, initial_points
 
 # A user's objectives, and the weighted sum of the trade-off sweep (`mission_front`).
 _OBJECTIVES = MISSION_OBJECTIVES + ("weighted",)
 # Per-slope constraints, in this order for each required slope.
 MISSION_CONSTRAINTS = ("drawbar_pull_margin", "max_torque", "entry_angle")
+# The metrics of a design (`design_metrics`) beside the model's outputs, as reports give them.
+METRIC_QUANTITIES = {q.key: q for q in (
+    Quantity("energy_per_metre", "J/m", "E", "energy per metre travelled, the steepest required slope's"),
+    Quantity("drawbar_pull_margin", "N", "ΔP_D", "least drawbar pull over the downhill force"),
+    Quantity("max_slope_deg", "deg", "α*", "climbable slope", field="max_slope", degrees=True),
+    Quantity("wheel_mass", "kg", "m_w", "mass of one wheel"),
+    Quantity("point_turn_moment", "N m", "M", "steering resistance moment of one wheel in a point turn"),
+)}
+_SLOPE = METRIC_QUANTITIES["max_slope_deg"]
 
 
 def cvar_weights(samples: int, confidence: float) -> np.ndarray:
@@ -112,9 +122,9 @@ class MissionProblem(eqx.Module):
         self.box_upper = jnp.array([b[1] for b in boxes], jnp.float64)
         self.weights = jnp.asarray(weights, jnp.float64)
         self.scales = jnp.asarray(scales, jnp.float64)
-        self.yaw = jnp.asarray(math.radians(dw.DEFAULT_YAW_DEG))
+        self.yaw = jnp.asarray(to_model("yaw_deg", dw.DEFAULT_YAW_DEG, math))
         # Absent ε-limits sit far from active, as `DesignProblem`'s absent constraints.
-        self.min_slope = jnp.asarray(-1.0 if min_slope_deg is None else math.radians(min_slope_deg))
+        self.min_slope = jnp.asarray(-1.0 if min_slope_deg is None else _SLOPE.to_model(min_slope_deg, math))
         self.max_wheel_mass = jnp.asarray(1e30 if max_wheel_mass is None else float(max_wheel_mass))
         self.epsilon = bool(min_slope_deg is not None or max_wheel_mass is not None) if epsilon is None else epsilon
         self.reach = jnp.zeros(())
@@ -148,7 +158,7 @@ class MissionProblem(eqx.Module):
         """The wheel of design x."""
         height = x[3] if len(self.variables) == 4 else self.grouser_height
         count = self.grouser_count if (height is not None) else None
-        return Wheel(x[0], x[1], height, count)
+        return Wheel(diameter=x[0], width=x[1], grouser_height=height, grouser_count=count)
 
     def _needs_slope(self) -> bool:
         return self.objective in ("slope", "weighted") or self.epsilon
@@ -169,7 +179,7 @@ class MissionProblem(eqx.Module):
         return jax.vmap(one)(self.soils)
 
     def constraint_names(self) -> tuple:
-        slopes = np.degrees(np.atleast_1d(np.asarray(self.rover.slope)))
+        slopes = ROVER_QUANTITIES["slope_deg"].from_model(np.atleast_1d(np.asarray(self.rover.slope)))
         names = [f"{name}@{s:g}deg" for s in slopes for name in MISSION_CONSTRAINTS]
         return tuple(names) + (("min_slope", "max_wheel_mass") if self.epsilon else ())
 
@@ -360,7 +370,7 @@ def design_metrics(spec: RoverSpec, problem: MissionProblem, d: dict) -> dict:
     k = int(np.argmax(np.asarray(metrics.energy_per_metre)))
     return {"energy_per_metre": float(metrics.energy_per_metre[k]),
             "drawbar_pull_margin": float(np.min(np.asarray(metrics.drawbar_pull_margin))),
-            "max_slope_deg": float(np.degrees(slope)),
+            "max_slope_deg": float(_SLOPE.from_model(slope)),
             "wheel_mass": float(metrics.wheel_mass), "torque": float(np.max(np.asarray(metrics.torque))),
             "sinkage_entry_angle_deg": float(np.degrees(np.max(np.asarray(metrics.theta_f)))),
             "point_turn_moment": float(moment)}
@@ -382,7 +392,7 @@ def sample_metrics(spec: RoverSpec, problem: MissionProblem, d: dict, soils: Soi
     e, margin, torque, slope = _sample_metrics(spec.rover, problem.wheel(x), soils, x[2], problem.upper[2],
                                                spec.options)
     return {"energy_per_metre": np.asarray(e), "drawbar_pull_margin": np.asarray(margin),
-            "torque": np.asarray(torque), "max_slope_deg": np.degrees(np.asarray(slope))}
+            "torque": np.asarray(torque), "max_slope_deg": _SLOPE.from_model(np.asarray(slope))}
 
 
 def distribution(samples: dict) -> dict:

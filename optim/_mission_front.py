@@ -7,10 +7,20 @@ from pathlib import Path
 
 import numpy as np
 
+import diffwheel as dw
 from diffwheel import ParameterError
-from diffwheel.model._registry import MISSION_CONFIDENCE
+from diffwheel.model import display_unit
 
-from ._mission import MissionProblem, design, design_metrics, design_together, distribution, sample_metrics
+from ._defaults import MISSION_CONFIDENCE
+from ._mission import (
+    METRIC_QUANTITIES,
+    MissionProblem,
+    design,
+    design_metrics,
+    design_together,
+    distribution,
+    sample_metrics,
+)
 from ._rover import RoverSpec, soil_samples
 
 # Soil samples the report's distributions are drawn from, independent of the design's.
@@ -63,7 +73,7 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     centre = {v: float(0.5 * (lo + hi)) for v, lo, hi in zip(base.variables, base.lower, base.upper)}
     centre.setdefault("grouser_height", 0.0)
     m0 = design_metrics(spec, base, centre)
-    scales = (max(m0["energy_per_metre"], 1e-9), max(m0["wheel_mass"], 1e-9), max(np.radians(m0["max_slope_deg"]), 1e-3))
+    scales = (max(m0["energy_per_metre"], 1e-9), max(m0["wheel_mass"], 1e-9), max(METRIC_QUANTITIES["max_slope_deg"].to_model(m0["max_slope_deg"]), 1e-3))
     weights = np.atleast_2d(weights)
 
     def problem(w, max_wheel_mass=None):
@@ -142,9 +152,16 @@ def energy_slope_map(spec: RoverSpec, problem: MissionProblem, d: dict, points: 
     return D, B, energy, slope
 
 
+# The quantities of the report's table, in its order: the design, then its metrics.
+REPORT_QUANTITIES = {q.key: q for q in (
+    *(dw.WHEEL_QUANTITIES[k] for k in ("diameter", "width", "grouser_height")), dw.OPERATING_QUANTITIES["slip"],
+    *(METRIC_QUANTITIES[k] for k in ("energy_per_metre", "drawbar_pull_margin", "max_slope_deg", "wheel_mass")),
+    dw.OUTPUT_QUANTITIES["torque"], METRIC_QUANTITIES["point_turn_moment"],
+)}
 # The axes of the distributions figure: each sampled quantity with its unit.
-SAMPLE_LABELS = {"energy_per_metre": "energy per metre, J/m", "drawbar_pull_margin": "drawbar-pull margin, N",
-                 "torque": "driving torque, N m", "max_slope_deg": "climbable slope, deg"}
+SAMPLE_LABELS = {k: f"{name}, {display_unit(REPORT_QUANTITIES[k].unit)}" for k, name in (
+    ("energy_per_metre", "energy per metre"), ("drawbar_pull_margin", "drawbar-pull margin"),
+    ("torque", "driving torque"), ("max_slope_deg", "climbable slope"))}
 
 
 def write_report(out: str | Path, spec: RoverSpec, problem: MissionProblem, summary: dict, samples: dict,
@@ -198,9 +215,7 @@ def write_report(out: str | Path, spec: RoverSpec, problem: MissionProblem, summ
         files.append("pareto.png")
     lines = ["# Mission wheel design", "", f"Rover file: `{spec.source}`.", "",
              "| quantity | value |", "|---|---|"]
-    units = {"diameter": "m", "width": "m", "grouser_height": "m", "slip": "–", "energy_per_metre": "J/m",
-             "drawbar_pull_margin": "N", "max_slope_deg": "deg", "wheel_mass": "kg", "torque": "N m",
-             "point_turn_moment": "N m"}
+    units = {k: display_unit(q.unit) for k, q in REPORT_QUANTITIES.items()}
     for k, unit in units.items():
         if k in d:
             lines.append(f"| {k} | {d[k]:.6g} {unit} |")

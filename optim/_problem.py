@@ -11,6 +11,7 @@ import jax.numpy as jnp
 
 import diffwheel as dw
 from diffwheel import Options, ParameterError, Performance, Soil, Wheel
+from diffwheel.model import from_model, to_model
 
 DESIGN_VARIABLES = ("diameter", "width", "slip")
 # A fourth design variable where the problem gives a grouser-height range (LO < HI).
@@ -57,7 +58,7 @@ class DesignProblem(eqx.Module):
     - `load`: vertical load W, N.
     - `diameter_range`, `width_range`: (lo, hi) boxes, m.
     - `slip_range`: (lo, hi) box of the slip ratio, within [0, 1).
-    - `max_torque`: driving torque T <= max_torque, N·m (None: no limit).
+    - `max_torque`: driving torque T <= max_torque, N m (None: no limit).
     - `min_drawbar_pull`: P_D >= min_drawbar_pull, N (None: no limit).
     - `max_sinkage`: h <= max_sinkage, m (None: no limit).
     - `ratio_range`: (lo, hi) bounds on ζ = B/D (None: no bounds).
@@ -105,7 +106,7 @@ class DesignProblem(eqx.Module):
 
     def __init__(self, load, diameter_range, width_range, slip_range, *, max_torque=None, min_drawbar_pull=None,
                  max_sinkage=None, ratio_range=None, objective="chi", soil: Soil | None = None,
-                 options: Options | None = None, yaw=math.radians(dw.DEFAULT_YAW_DEG), reach: str | None = None,
+                 options: Options | None = None, yaw=to_model("yaw_deg", dw.DEFAULT_YAW_DEG, math), reach: str | None = None,
                  grouser_height_range=None, grouser_count=None, slip_angle=None, min_lateral_force=None):
         self.load = _limit("load", load)
         self.diameter_range = _pair("diameter_range", diameter_range, 0.0)
@@ -124,7 +125,7 @@ class DesignProblem(eqx.Module):
         self.objective = objective
         self.soil = dw.soil_preset() if soil is None else soil
         self.options = Options() if options is None else options
-        dw.check_value("yaw_deg", math.degrees(float(yaw)))
+        dw.check_value("yaw_deg", from_model("yaw_deg", float(yaw), math))
         self.yaw = jnp.asarray(float(yaw), dtype=jnp.float64)
         self.min_lateral_force = _limit("min_lateral_force", -_NO_LIMIT if min_lateral_force is None
                                         else min_lateral_force, positive=False)
@@ -146,7 +147,7 @@ class DesignProblem(eqx.Module):
             dw.check_value("grouser_count", grouser_count)
         self.grouser_count = None if grouser_count is None else jnp.asarray(float(grouser_count), dtype=jnp.float64)
         if slip_angle is not None:
-            dw.check_value("slip_angle_deg", math.degrees(float(slip_angle)))
+            dw.check_value("slip_angle_deg", from_model("slip_angle_deg", float(slip_angle), math))
         self.slip_angle = None if slip_angle is None else jnp.asarray(float(slip_angle), dtype=jnp.float64)
         if min_lateral_force is not None and slip_angle is None:
             raise ParameterError("min_lateral_force needs a slip angle (slip_angle, --slip-angle): a wheel driving "
@@ -219,7 +220,7 @@ class DesignProblem(eqx.Module):
     def wheel(self, x) -> Wheel:
         """The wheel of design x (`design_variables`)."""
         height = x[3] if self.grouser_height_range is not None else self.grouser_height
-        return Wheel(x[0], x[1], height, self.grouser_count)
+        return Wheel(diameter=x[0], width=x[1], grouser_height=height, grouser_count=self.grouser_count)
 
     def performance(self, x) -> Performance:
         """The model at design x = (D, B, slip[, grouser_height]), without run-time checks."""
@@ -277,8 +278,8 @@ def problem_from_spec(spec: dict, soil: Soil, options: Options, source: str = "p
     yaw_deg = dw.DEFAULT_YAW_DEG if spec.get("yaw_deg") is None else spec["yaw_deg"]
     try:
         if spec.get("slip_angle_deg") is not None:
-            kwargs["slip_angle"] = math.radians(float(spec["slip_angle_deg"]))
-        return DesignProblem(soil=soil, options=options, yaw=math.radians(float(yaw_deg)), **kwargs)
+            kwargs["slip_angle"] = to_model("slip_angle_deg", float(spec["slip_angle_deg"]), math)
+        return DesignProblem(soil=soil, options=options, yaw=to_model("yaw_deg", float(yaw_deg), math), **kwargs)
     except ParameterError as err:
         raise ParameterError(f"{source}: {err}") from None
     except (TypeError, ValueError) as err:

@@ -22,7 +22,7 @@ import numpy as np
 
 import diffwheel as dw
 from diffwheel import Options, ParameterError, Soil, Wheel
-from diffwheel.model._registry import quantities, quantity
+from diffwheel.model import quantities, quantity, to_model
 
 # Named gravities of the rover file, m/s².
 GRAVITIES = {"moon": 1.62, "mars": 3.71, "earth": 9.81}
@@ -45,7 +45,7 @@ class Rover(eqx.Module):
     - `wheels`: N, the number of driven wheels.
     - `gravity`: g, m/s².
     - `slope`: α, rad, the slopes it must climb (a vector; `slope_deg` in the file).
-    - `max_torque`: T_max, N·m per wheel (motor limit).
+    - `max_torque`: T_max, N m per wheel (motor limit).
     - `wheel_areal_mass`: ρ_A, kg/m² of rim and side discs.
     """
 
@@ -80,7 +80,7 @@ class RoverMetrics(eqx.Module):
 
     **Fields:**
 
-    - `load`: W per wheel, N; `drawbar_pull`: P_D, N; `torque`: T, N·m; `theta_f`: rad.
+    - `load`: W per wheel, N; `drawbar_pull`: P_D, N; `torque`: T, N m; `theta_f`: rad.
     - `drawbar_pull_margin`: P_D − m g sin α / N, N per wheel.
     - `energy_per_metre`: E = N T / (r (1 − i)), J/m, the whole rover.
     - `wheel_mass`: kg, one wheel (no slope axis).
@@ -134,8 +134,8 @@ def mission_metrics(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Optio
 
 
 def point_turn_moment(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Options = Options(),
-                      yaw=math.radians(dw.DEFAULT_YAW_DEG)):
-    """Steering resistance moment M of one wheel of a point turn on level ground, N·m.
+                      yaw=to_model("yaw_deg", dw.DEFAULT_YAW_DEG, math)):
+    """Steering resistance moment M of one wheel of a point turn on level ground, N m.
 
     The wheel carries m g / N and yaws by `yaw` from its rolling contact at `slip`
     (Eqs. 13–26).
@@ -162,7 +162,7 @@ def max_slope(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Options = O
 
     **Returns:** α*, rad.
     """
-    top = math.radians(MAX_SLOPE_DEG)
+    top = ROVER_QUANTITIES["slope_deg"].to_model(MAX_SLOPE_DEG, math)
 
     # Every input is a parameter of the root, none closed over: under jit and vmap they are
     # tracers, which a custom derivative rule must receive as arguments.
@@ -343,7 +343,7 @@ def load_rover(path: str | Path) -> RoverSpec:
             slopes = value if isinstance(value, list) else [value]
             if not slopes:
                 raise ParameterError(f"rover file {path}: slope_deg must be a number or a non-empty list")
-            values[q.name] = np.radians([_number(path, key, v, q) for v in slopes])
+            values[q.name] = q.to_model([_number(path, key, v, q) for v in slopes])
             continue
         values[q.name] = _number(path, key, value, q)
         if key == "wheels" and values[q.name] != int(values[q.name]):

@@ -74,7 +74,7 @@ def design_sensitivity(problem: DesignProblem, result: DesignResult) -> dict:
     - `result`: its `DesignResult` (the active set and multipliers are read from it).
 
     **Returns:** `{"diameter": {param: derivative}, "width": …, "slip": …, "objective": …}`,
-    per unit of each parameter (φ per degree, the torque limit per N·m; zero for the
+    per unit of each parameter (φ per degree, the torque limit per N m; zero for the
     torque limit when the problem has none). Valid while the active set does not change.
     """
     variables = problem.design_variables

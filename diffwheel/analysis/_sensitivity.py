@@ -18,8 +18,10 @@ from ..model._params import (
     Options,
     Soil,
     Wheel,
+    from_model,
     soil_from_vector,
     soil_vector,
+    to_model,
 )
 from ..model._registry import display_unit
 from ..runtime._compile import jit
@@ -58,10 +60,11 @@ def _outputs(x, soil: Soil, options: Options, keys: tuple):
     inputs, outputs = keys
     p = dict(zip(inputs, x))
     points = sum(k in p for k in _POINT_KEYS)
-    wheel = Wheel(p["diameter"], p["width"], p.get("grouser_height"), p.get("grouser_count"))
-    slip_angle = jnp.deg2rad(p["slip_angle_deg"]) if "slip_angle_deg" in p else None
+    wheel = Wheel(diameter=p["diameter"], width=p["width"], grouser_height=p.get("grouser_height"),
+                  grouser_count=p.get("grouser_count"))
+    slip_angle = to_model("slip_angle_deg", p["slip_angle_deg"], jnp) if "slip_angle_deg" in p else None
     perf = evaluate(wheel, soil_from_vector(x[points:], soil, inputs[points:]), p["load"], p["slip"],
-                    jnp.deg2rad(p["yaw_deg"]), options, slip_angle=slip_angle)
+                    to_model("yaw_deg", p["yaw_deg"], jnp), options, slip_angle=slip_angle)
     values = perf.outputs()
     return jnp.stack([values[k] for k in outputs]), perf.status
 
@@ -79,8 +82,8 @@ def input_vector(wheel: Wheel, soil: Soil, load, slip, yaw, slip_angle=None) -> 
     inputs, _ = sensitivity_keys(wheel, slip_angle, soil)
     height, count = wheel.grousers if wheel.grousered else (None, None)
     given = {"diameter": wheel.diameter, "width": wheel.width, "grouser_height": height, "grouser_count": count,
-             "load": load, "slip": slip, "yaw_deg": math.degrees(float(yaw)),
-             "slip_angle_deg": None if slip_angle is None else math.degrees(float(slip_angle))}
+             "load": load, "slip": slip, "yaw_deg": from_model("yaw_deg", float(yaw), math),
+             "slip_angle_deg": None if slip_angle is None else from_model("slip_angle_deg", float(slip_angle), math)}
     point = [float(given[k]) for k in _POINT_KEYS if k in inputs]
     return np.concatenate([point, soil_vector(soil, tuple(k for k in inputs if k in SOIL_QUANTITIES))])
 

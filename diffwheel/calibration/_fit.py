@@ -50,6 +50,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..model._laws import Bekker, JanosiHanamoto
 from ..model._params import (
     BOUNDS,
     DEFAULT_SOIL,
@@ -77,9 +78,11 @@ from ._data import MEASURED_OUTPUTS, SD_SUFFIX, TestData, load_data
 
 FIT_KEYS = NUMERIC_SOIL_KEYS
 # `--fit auto` chooses among these unless given its own candidates (`auto:KEY,KEY`): the
-# keys of the pressure–sinkage and shear laws and of the stress distribution, which a
-# single-wheel test series measures; γ and the side walls' K_lateral are measured apart.
-AUTO_CANDIDATES = ("n", "kc", "kphi", "c", "phi_deg", "K", "c1", "c2")
+# keys of the reference pressure–sinkage and shear laws and of the stress distribution
+# (c1, c2), which a single-wheel test series measures; γ and the side walls' K_lateral
+# are measured apart.
+AUTO_CANDIDATES = tuple(k for k in SOIL_KEYS if k != "K_lateral"
+                        and k in (*Bekker.soil_keys, *JanosiHanamoto.soil_keys, "c1", "c2"))
 # `--fit auto` keeps a set of keys in which every combination has a standard error of at
 # most this, in the keys' own scales (relative for a positive key), from the data alone.
 AUTO_STANDARD_ERROR = 0.5
@@ -368,7 +371,8 @@ def _predict(x, base: Soil, options: Options, rows: dict, keys):
     soil = soil_from_vector(x, base, keys)
 
     def one(point):
-        wheel = Wheel(point["diameter"], point["width"], point.get("grouser_height"), point.get("grouser_count"))
+        wheel = Wheel(diameter=point["diameter"], width=point["width"], grouser_height=point.get("grouser_height"),
+                      grouser_count=point.get("grouser_count"))
         r = rolling_performance(wheel, soil, point["load"], point["slip"], options,
                                 slip_angle=point.get("slip_angle"), throw=False)
         return jnp.stack([getattr(r, k) for k in MEASURED_OUTPUTS]), r.status

@@ -41,6 +41,7 @@ from ..model._params import (
     describe_inputs,
     given,
     resolve_inputs,
+    to_model,
 )
 from ..model._registry import display_unit
 from ..runtime._compile import jit
@@ -123,7 +124,7 @@ def _point_values(data: TestData) -> dict:
     `evaluate` takes by default (the steering moment is not compared)."""
     quantities = {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES}
     values = {quantities[k].name: np.asarray(quantities[k].to_model(v), dtype=float) for k, v in data.inputs.items()}
-    values["yaw"] = np.full(data.rows, math.radians(DEFAULT_YAW_DEG))
+    values["yaw"] = np.full(data.rows, to_model("yaw_deg", DEFAULT_YAW_DEG, math))
     return values
 
 

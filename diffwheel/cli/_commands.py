@@ -33,15 +33,10 @@ from ..model._params import (
     parse_number,
     parse_setting,
     resolve_inputs,
+    to_model,
 )
-from ..model._registry import (
-    DIMENSIONLESS,
-    MISSION_CONFIDENCE,
-    MISSION_OBJECTIVES,
-    MISSION_SAMPLES,
-    MISSION_STARTS,
-    display_unit,
-)
+from ..model._registry import DIMENSIONLESS, display_unit
+from ..optim._defaults import MISSION_CONFIDENCE, MISSION_OBJECTIVES, MISSION_SAMPLES, MISSION_STARTS
 from ..runtime._io import check_output, figure_suffixes
 from ..runtime._warnings import one_line, warn, warning_line
 from ..sweeps._batch import DEFAULT_CHUNK
@@ -167,9 +162,10 @@ def operating_point(args):
     slip_angle = None
     if args.slip_angle is not None:
         check_value("slip_angle_deg", args.slip_angle)
-        slip_angle = math.radians(args.slip_angle)
-    wheel = Wheel(args.diameter, args.width, args.grouser_height, args.grouser_count)
-    return wheel, args.load, args.slip, math.radians(args.yaw), slip_angle
+        slip_angle = to_model("slip_angle_deg", args.slip_angle, math)
+    wheel = Wheel(diameter=args.diameter, width=args.width, grouser_height=args.grouser_height,
+                  grouser_count=args.grouser_count)
+    return wheel, args.load, args.slip, to_model("yaw_deg", args.yaw, math), slip_angle
 
 
 def _travel_text(args) -> str:
@@ -333,7 +329,8 @@ def cmd_sweep(args) -> int:
     ranged = {k: v for k, v in args.settings if ":" in v and k in NUMERIC_KEYS}
     soil, options, inputs = model_inputs(args, [(k, v) for k, v in args.settings if k not in ranged])
     grid = {k: parse_range(k, v) for k, v in ranged.items()}
-    travel = {k: v for k, v in (("slip_angle", None if args.slip_angle is None else np.radians(args.slip_angle)),
+    travel = {k: v for k, v in (("slip_angle", None if args.slip_angle is None
+                                              else to_model("slip_angle_deg", args.slip_angle)),
                                 ("grouser_height", args.grouser_height), ("grouser_count", args.grouser_count))
               if v is not None}
     sizes = [np.size(v) for v in (args.diameter, args.width, args.load, args.slip, args.yaw, *travel.values(),
@@ -347,7 +344,7 @@ def cmd_sweep(args) -> int:
         with sweep_client(math.prod(sizes), args.workers, args.scheduler) as client:
             devices = sweep_devices(client)
             ds = sweep(soil, options, diameter=args.diameter, width=args.width, load=args.load, slip=args.slip,
-                       yaw=np.radians(args.yaw), store=out if store else None, chunk=args.chunk,
+                       yaw=to_model("yaw_deg", args.yaw), store=out if store else None, chunk=args.chunk,
                        workers=0 if client is None else None, scheduler=client, on_chunk=bar,
                        overwrite=args.overwrite, restart=args.restart, sources=input_sources(inputs), **travel, **grid)
     except WorkerError as err:

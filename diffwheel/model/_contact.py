@@ -159,7 +159,7 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
 
     - vertical: W = r·B ∫ (σ cos θ + τ sin θ) dθ, N
     - horizontal: r·B ∫ (τ cos θ − σ sin θ) dθ (drawbar pull before bulldozing), N
-    - torque: T = r²·B ∫ τ dθ, N·m
+    - torque: T = r²·B ∫ τ dθ, N m
 
     For a grousered wheel (`Wheel.grousered`) the soil shears on the cylinder
     r_s = (1 + ε)·r (`grouser_terms`): τ becomes τ_t = (1 + ε)·τ_s in W and the pull, with
@@ -249,7 +249,7 @@ def lateral_integrals(theta_f, wheel: Wheel, soil: Soil, slip, slip_angle, optio
       soil's lateral displacement beside the wall, j_w = (x_f − x) tan β_s:
       F_w = ∫ p(H)(1 − exp(−j_w/K_lat)) dx;
     - F_y = F_τ + F_w, N, the soil's force against the side-slip (> 0 for β_s > 0);
-    - M_z = −∫ x dF_y, N·m: positive (aligning) when the lateral force acts behind the
+    - M_z = −∫ x dF_y, N m: positive (aligning) when the lateral force acts behind the
       axle, where it turns the wheel towards its direction of travel.
 
     σ is the rolling stress (Eqs. 3–4); the vertical balance does not involve τ_y

@@ -9,7 +9,17 @@ import numpy as np
 from ..runtime._compile import jit
 from ._contact import Status, load_capacity
 from ._indices import comprehensive_index, steering_index, traction_index
-from ._params import Options, ParameterError, Soil, Wheel, check_kind, check_value, ensure_in_range
+from ._params import (
+    INPUT_QUANTITIES,
+    Options,
+    ParameterError,
+    Soil,
+    Wheel,
+    check_kind,
+    check_value,
+    ensure_in_range,
+    from_model,
+)
 from ._registry import Quantity
 from ._rolling import (
     RollingPerformance,
@@ -152,16 +162,16 @@ def evaluate(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Optio
         return _model(wheel, soil, load, slip, yaw, options, slip_angle)
     if not _concrete_point(wheel, soil, load, slip, yaw, options, slip_angle):
         wheel, load, slip = check_operating_point(load, slip, wheel, soil, options, yaw=yaw, slip_angle=slip_angle)
-        yaw = ensure_in_range(yaw, "yaw_deg", scale=180.0 / np.pi)
+        yaw = ensure_in_range(yaw, "yaw_deg", scale=INPUT_QUANTITIES["yaw_deg"].scale)
         out = _model(wheel, soil, load, slip, yaw, options, check_slip_angle(slip_angle))
         return raise_on_status(out, out.status)
     require_one_point(wheel=wheel, soil=soil, options=options, load=load, slip=slip, yaw=yaw, slip_angle=slip_angle)
     check_value("load", load)
     check_value("slip", slip)
     check_skid(slip, soil)
-    check_value("yaw_deg", np.degrees(yaw))
+    check_value("yaw_deg", from_model("yaw_deg", yaw))
     if slip_angle is not None:
-        check_value("slip_angle_deg", np.degrees(slip_angle))
+        check_value("slip_angle_deg", from_model("slip_angle_deg", slip_angle))
     out = _model_jit(wheel, soil, load, slip, yaw, options, slip_angle)
     status = int(out.status)
     if status == Status.SINKS_PAST_AXLE:

@@ -20,7 +20,7 @@ def traction_index(drawbar_pull, torque, load, slip, diameter, slip_power: int =
     power p = 2 is the reference; its own words (tractive efficiency × pull coefficient)
     give p = 1, offered as an option. T_s in Table 2 is the driving torque T.
 
-    **Arguments:** `drawbar_pull` P_D, N; `torque` T, N·m; `load` W, N; `slip` i;
+    **Arguments:** `drawbar_pull` P_D, N; `torque` T, N m; `load` W, N; `slip` i;
     `diameter` D, m; `slip_power` p (1 or 2).
 
     **Returns:** Ψ (–).
@@ -31,7 +31,7 @@ def traction_index(drawbar_pull, torque, load, slip, diameter, slip_power: int =
 def steering_index(steering_moment, load, diameter):
     """Steering performance index η_s = D / (M/W) = D·W/M (Table 2), dimensionless.
 
-    **Arguments:** `steering_moment` M, N·m; `load` W, N; `diameter` D, m.
+    **Arguments:** `steering_moment` M, N m; `load` W, N; `diameter` D, m.
     """
     return diameter * load / steering_moment
 

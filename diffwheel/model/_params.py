@@ -9,7 +9,6 @@ through a status output by sweeps.
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 import tomllib
 from pathlib import Path
@@ -125,7 +124,7 @@ def _check_fields(module) -> None:
         if value is None:  # an optional input left out (a smooth wheel's grousers)
             continue
         if q.bound is not None:
-            check_value(q.key, value, scale=180 / math.pi if q.degrees else 1.0)
+            check_value(q.key, value, scale=q.scale)
         elif q.kind is bool and not isinstance(value, bool):
             raise ParameterError(f"{q.key} must be true or false, got {value!r}")
         elif q.kind is int and value not in q.choices:
@@ -232,7 +231,7 @@ class Soil(eqx.Module):
     def from_degrees(cls, *, phi_deg, **kwargs) -> Soil:
         """Build a soil with the friction angle in degrees."""
         phi_deg = _float64(phi_deg)
-        return cls(phi=jnp.deg2rad(phi_deg) if isinstance(phi_deg, jax.Array) else np.deg2rad(phi_deg), **kwargs)
+        return cls(phi=to_model("phi_deg", phi_deg, jnp if isinstance(phi_deg, jax.Array) else np), **kwargs)
 
     def sinkage_exponent(self, slip):
         """n(i) = n + n1·i, the sinkage exponent at slip i (Ding et al. 2011), used by every
@@ -419,6 +418,19 @@ SETTABLE_KEYS = SOIL_KEYS + OPTION_KEYS
 # Keys that may differ point by point in one compiled program (the others are static).
 NUMERIC_KEYS = tuple(k for k, q in SETTABLE_QUANTITIES.items() if q.kind is float)
 NUMERIC_SOIL_KEYS = tuple(k for k in SOIL_KEYS if k in NUMERIC_KEYS)
+# Every input by its key, for the conversions between the user's units and the model's.
+INPUT_QUANTITIES = {q.key: q for q in (*POINT_QUANTITIES.values(), *SETTABLE_QUANTITIES.values())}
+
+
+def to_model(key: str, value, xp=np):
+    """The value of input `key` as users give it (angles in degrees) in the model's unit
+    (radians); `xp` is numpy, jax.numpy or math (`Quantity.to_model`)."""
+    return INPUT_QUANTITIES[key].to_model(value, xp)
+
+
+def from_model(key: str, value, xp=np):
+    """A model value of input `key` in the user's unit (the inverse of `to_model`)."""
+    return INPUT_QUANTITIES[key].from_model(value, xp)
 
 
 # --- presets ----------------------------------------------------------------------------

@@ -81,12 +81,21 @@ class Quantity:
         return self.field or self.key
 
     def to_model(self, value, xp=np):
-        """A user's value in the model's unit (radians for a key in degrees)."""
-        return xp.deg2rad(value) if self.degrees else value
+        """A user's value in the model's unit (radians for a key in degrees); `xp` is numpy,
+        jax.numpy or math, so that a value keeps its type (a float stays a float)."""
+        if not self.degrees:
+            return value
+        return math.radians(value) if xp is math else xp.deg2rad(value)
 
-    def from_model(self, value):
-        """A model value in the user's unit."""
-        return np.degrees(value) if self.degrees else value
+    def from_model(self, value, xp=np):
+        """A model value in the user's unit; `xp` as for `to_model`."""
+        return xp.degrees(value) if self.degrees else value
+
+    @property
+    def scale(self) -> float:
+        """The factor from the model's unit to the user's (180/π for a key in degrees), for
+        range checks of model values."""
+        return 180 / math.pi if self.degrees else 1.0
 
     def describe(self) -> str:
         """`key`, unit and range (or choices) in a few words, for help texts and tables."""
@@ -125,11 +134,3 @@ def display_unit(unit: str) -> str:
     """A unit as tables show it: "–" for dimensionless."""
     return "–" if unit == DIMENSIONLESS else unit
 
-
-# The mission design (`diffwheel design`, `optim.MissionProblem`): the objectives a user
-# chooses from, and the defaults for a soil known within a range. Here, beside the
-# quantities, so that the command line states them without importing the optimiser.
-MISSION_OBJECTIVES = ("energy", "slope", "mass", "chi")
-MISSION_SAMPLES = 64        # soil samples of the sample-average approximation
-MISSION_CONFIDENCE = 0.9    # probability with which each constraint must hold
-MISSION_STARTS = 8          # starts run together

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._contact import Contact, Status, solve_rolling
-from ._params import WHEEL_QUANTITIES, Options, ParameterError, Soil, Wheel, ensure_in_range
+from ._params import INPUT_QUANTITIES, WHEEL_QUANTITIES, Options, ParameterError, Soil, Wheel, ensure_in_range
 from ._stress import passive_pressure
 
 
@@ -20,10 +20,10 @@ class RollingPerformance(eqx.Module):
     - `contact`: the solved `Contact` (θf, θm, θr, sinkage, residual, status).
     - `drawbar_pull`: P_D, N (Eq. 9; net of R_B when bulldozing is on).
     - `bulldozing_resistance`: R_B, N (Eqs. 11–12), reported whether or not subtracted.
-    - `torque`: driving torque T, N·m (Eq. 10).
+    - `torque`: driving torque T, N m (Eq. 10).
     - `lateral_force`: F_y, N, the soil's force against the side-slip at slip angle β_s
       (`lateral_integrals`; 0 without one). The drawbar pull is the longitudinal force F_x.
-    - `aligning_moment`: M_z, N·m, positive when it turns the wheel towards its direction
+    - `aligning_moment`: M_z, N m, positive when it turns the wheel towards its direction
       of travel (0 without a slip angle).
     """
 
@@ -148,7 +148,8 @@ def ensure_skid(slip, soil: Soil):
 
 def check_slip_angle(slip_angle):
     """`slip_angle` (rad, or None) with a run-time range check that raises under jit too."""
-    return None if slip_angle is None else ensure_in_range(slip_angle, "slip_angle_deg", scale=180.0 / np.pi)
+    return None if slip_angle is None else ensure_in_range(slip_angle, "slip_angle_deg",
+                                                              scale=INPUT_QUANTITIES["slip_angle_deg"].scale)
 
 
 def raise_on_status(tree, status):

@@ -27,7 +27,7 @@ Y_NODES, Y_POWER = 12, 2
 
 
 class SteeringMoment(eqx.Module):
-    """The four parts of the steering resistance moment, N·m.
+    """The four parts of the steering resistance moment, N m.
 
     **Fields:**
 
@@ -44,12 +44,12 @@ class SteeringMoment(eqx.Module):
 
     @property
     def total(self):
-        """M = Mτ + M_long + M_SB + M_SF (Eq. 26), N·m."""
+        """M = Mτ + M_long + M_SB + M_SF (Eq. 26), N m."""
         return self.shear + self.longitudinal + self.lateral_bulldozing + self.lateral_friction
 
 
 def rim_shear_moment(state: Contact, wheel: Wheel, soil: Soil, yaw, options: Options):
-    """Moment of the rim shear stresses about the steering axis (Eqs. 13–16), N·m.
+    """Moment of the rim shear stresses about the steering axis (Eqs. 13–16), N m.
 
     Mτ = ξ ∫_{−B/2}^{B/2} ∫_{θr}^{θf} τ_s · l · r dθ dy, with l = √(y² + (r sin θ)²),
     j_s = l tan β, σ_s = σ/ξ and τ_s = (c + σ_s tan φ)(1 − exp(−j_s/K)).
@@ -71,7 +71,7 @@ def rim_shear_moment(state: Contact, wheel: Wheel, soil: Soil, yaw, options: Opt
 
 
 def longitudinal_bulldozing_moment(state: Contact, wheel: Wheel, soil: Soil):
-    """Bulldozing at the front and rear ends of the rim (Eqs. 17–18), N·m.
+    """Bulldozing at the front and rear ends of the rim (Eqs. 17–18), N m.
 
     M_long = ∫_0^{B/2} y [p(h) + p(h1)] dy = (B²/8)[p(h) + p(h1)], with the passive
     pressure p(z) = 0.67·c·z·Kpc + 0.5·γ·z²·Kpγ, front sinkage h, rear sinkage h1.
@@ -81,7 +81,7 @@ def longitudinal_bulldozing_moment(state: Contact, wheel: Wheel, soil: Soil):
 
 
 def lateral_bulldozing_moment(state: Contact, wheel: Wheel, soil: Soil):
-    """Passive earth pressure on both side walls (Eqs. 19–21), N·m.
+    """Passive earth pressure on both side walls (Eqs. 19–21), N m.
 
     M_SB = 2 ∫_0^{x_f} x ∫_{−√(r²−x²)}^{h−r} σ_lat dz dx, σ_lat = 0.67·c·Kpc + γ·d·Kpγ,
     d = (h − r) − z, x_f = r sin θf. The printed limits 0.5D sin θr and ±√((0.5D)² − x²)
@@ -97,7 +97,7 @@ def lateral_bulldozing_moment(state: Contact, wheel: Wheel, soil: Soil):
 
 
 def lateral_friction_moment(state: Contact, wheel: Wheel, soil: Soil, yaw, options: Options):
-    """Janosi friction on both side walls (Eqs. 22–24), N·m.
+    """Janosi friction on both side walls (Eqs. 22–24), N m.
 
     M_SF = B ∫_0^{x_f} ∫_{−√(r²−x²)}^{h−r} τ_f dz dx, τ_f = (c + σ_lat tan φ)(1 − exp(−j_lat/K_lat)),
     j_lat = ρ tan β, ρ = √(x² + (B/2)²). The printed inner limits ±√(x² − (B/2)²) are a

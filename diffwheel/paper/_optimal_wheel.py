@@ -22,10 +22,11 @@ def paper_design_problem(soil: dw.Soil, options: dw.Options) -> DesignProblem:
     """W = 32.7 N, D and B boxes spanning the Table 3 samples, slip 0.01–0.60, and a
     torque limit equal to sample III's driving torque at 20 % slip."""
     width, diameter = SAMPLES[TORQUE_REFERENCE[0]]
-    limit = dw.evaluate(dw.Wheel(diameter, width), soil, FIG5_LOAD, TORQUE_REFERENCE[1],
-                              math.radians(YAW_DEG), options).rolling.torque
+    yaw = dw.OPERATING_QUANTITIES["yaw_deg"].to_model(YAW_DEG, math)
+    limit = dw.evaluate(dw.Wheel(diameter=diameter, width=width), soil, FIG5_LOAD, TORQUE_REFERENCE[1],
+                              yaw, options).rolling.torque
     return DesignProblem(FIG5_LOAD, DIAMETER_BOX, WIDTH_BOX, SLIP_BOX, max_torque=float(limit), soil=soil,
-                         options=options, yaw=math.radians(YAW_DEG))
+                         options=options, yaw=yaw)
 
 
 def _drawbar_pull_sentence(pull: float) -> str:
@@ -58,14 +59,14 @@ def optimal_wheel_section(out: Path, soil: dw.Soil, options: dw.Options) -> str:
         "## The χ-optimal wheel in the paper's setting",
         "",
         f"W = {FIG5_LOAD:g} N, β = {YAW_DEG:g}°, D ∈ {list(DIAMETER_BOX)} m, B ∈ {list(WIDTH_BOX)} m, "
-        f"slip ∈ {list(SLIP_BOX)}, driving torque ≤ {limit:.4f} N·m (sample {TORQUE_REFERENCE[0]}'s torque at "
+        f"slip ∈ {list(SLIP_BOX)}, driving torque ≤ {limit:.4f} N m (sample {TORQUE_REFERENCE[0]}'s torque at "
         f"{TORQUE_REFERENCE[1]:.0%} slip). Found by `optim.optimise` (16 starts, augmented-Lagrangian L-BFGS): "
         f"{'converged' if result.converged else 'NOT converged'}, KKT residual {result.kkt_residual:.1e}, "
         f"active: {', '.join(result.active_constraints) or 'none'}. {_drawbar_pull_sentence(o['drawbar_pull'])}",
         "",
         "Samples at their own best slip (of 0.01 … 0.60), against the optimum:",
         "",
-        "| wheel | D (m) | B (m) | slip | χ | T (N·m) | within the torque limit |",
+        "| wheel | D (m) | B (m) | slip | χ | T (N m) | within the torque limit |",
         "|---|---|---|---|---|---|---|",
         *rows,
         "",

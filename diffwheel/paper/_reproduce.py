@@ -15,6 +15,8 @@ import jax
 import numpy as np
 
 from .. import (
+    OPERATING_QUANTITIES,
+    OPTION_QUANTITIES,
     SOIL_QUANTITIES,
     Options,
     Soil,
@@ -31,6 +33,7 @@ from .. import (
 
 # Operating points of the paper (docs/model.md, "Operating points used by the paper").
 FIG2_LOAD, FIG2_SLIP, YAW_DEG = 49.0, 0.3, 25.0
+YAW = OPERATING_QUANTITIES["yaw_deg"].to_model(YAW_DEG)
 FIG5_LOAD = 32.7
 SAMPLES = {"I": (0.12, 0.30), "II": (0.15, 0.33), "III": (0.15, 0.30), "IV": (0.15, 0.27), "V": (0.18, 0.30)}
 CLAIM_DIAMETERS = (0.25, 0.275, 0.30, 0.325, 0.35)
@@ -75,14 +78,14 @@ def _evaluate_sets(sets: dict, soil: Soil, options: Options) -> dict:
 def _geometry_grid(diameters, widths, load, slip):
     D, B = np.meshgrid(np.asarray(diameters), np.asarray(widths), indexing="ij")
     return dict(diameter=D, width=B, load=np.full_like(D, load), slip=np.full_like(D, slip),
-                yaw=np.full_like(D, np.radians(YAW_DEG)))
+                yaw=np.full_like(D, YAW))
 
 
 def _sample_grid(slips):
     B = np.array([b for b, _ in SAMPLES.values()])[:, None] * np.ones(len(slips))
     D = np.array([d for _, d in SAMPLES.values()])[:, None] * np.ones(len(slips))
     i = np.ones((len(SAMPLES), 1)) * np.asarray(slips)
-    return dict(diameter=D, width=B, load=np.full_like(D, FIG5_LOAD), slip=i, yaw=np.full_like(D, np.radians(YAW_DEG)))
+    return dict(diameter=D, width=B, load=np.full_like(D, FIG5_LOAD), slip=i, yaw=np.full_like(D, YAW))
 
 
 def _monotone(grid, axis, sign):
@@ -93,7 +96,7 @@ def _monotone(grid, axis, sign):
 @jit
 def _pull_elasticities(diameter, width, soil, options):
     def pull(d, b):
-        return rolling_performance(Wheel(d, b), soil, FIG2_LOAD, FIG2_SLIP, options, throw=False).drawbar_pull
+        return rolling_performance(Wheel(diameter=d, width=b), soil, FIG2_LOAD, FIG2_SLIP, options, throw=False).drawbar_pull
     dd, db = jax.grad(pull, argnums=(0, 1))(diameter, width)
     return diameter / FIG2_LOAD * dd, width / FIG2_LOAD * db
 
@@ -162,7 +165,7 @@ def _figure_geometry(out: Path, grid, diameters, widths):
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, key, label in ((axes[0], "drawbar_pull", "drawbar pull $P_D$ (N)"),
-                           (axes[1], "torque", "driving torque $T$ (N·m)")):
+                           (axes[1], "torque", "driving torque $T$ (N m)")):
         for k, b in enumerate(widths):
             ax.plot(diameters, grid[key][:, k], label=f"B = {b:.3f} m", **_style(k, len(diameters) // 6))
         ax.set_xlabel("wheel diameter D (m)")
@@ -188,7 +191,7 @@ def _figure_geometry(out: Path, grid, diameters, widths):
         bottom += values
     axes[1].set_xlabel(f"wheel width B (m), D = {diameters[mid]:.3f} m")
     for ax in axes:
-        ax.set_ylabel("steering resistance moment M (N·m)")
+        ax.set_ylabel("steering resistance moment M (N m)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     # The stacked bars fill their panel: the legend goes beside it, where it hides none.
@@ -235,7 +238,7 @@ def _figure_samples(out: Path, smp, slips):
 
 def _figure_stresses(out: Path, soil: Soil, options: Options):
     plt = pyplot()
-    wheel = Wheel(0.30, 0.15)
+    wheel = Wheel(diameter=0.30, width=0.15)
     state = contact(wheel, soil, FIG2_LOAD, FIG2_SLIP, options)
     theta = np.linspace(float(state.theta_r), float(state.theta_f), 400)
     sigma, tau = rim_stresses(theta, state.theta_f, wheel, soil, FIG2_SLIP, options)
@@ -259,7 +262,7 @@ def _explain(claim: dict) -> str:
     i = claim["id"]
     if i in (1, 3):
         what = "P_D" if i == 1 else "T"
-        unit = "N" if i == 1 else "N·m"
+        unit = "N" if i == 1 else "N m"
         return (f"Along D: {'increases' if e['increases_with_D'] else 'does not increase'} on every column "
                 f"(smallest step {e['smallest_step_along_D']:+.4g} {unit}). Along B: "
                 f"{'increases' if e['increases_with_B'] else 'does not increase'} on every row "
@@ -271,12 +274,12 @@ def _explain(claim: dict) -> str:
                 f"(B/W)·∂P_D/∂B = {e['B_over_W_dPD_dB']:.5g} (autodiff).")
     if i == 4:
         return (f"{'Decreases' if e['decreases_with_D'] else 'Does not decrease'} along D on every column "
-                f"(smallest decrease {e['smallest_decrease_along_D']:+.4g} N·m; negative means it grows). "
+                f"(smallest decrease {e['smallest_decrease_along_D']:+.4g} N m; negative means it grows). "
                 "M on the grid:\n\n" + _matrix(e["grid"]["values"]))
     if i == 5:
         rel = ", ".join(f"{100 * r:.0f} %" for r in e["relative_increase_B_0p10_to_0p20"])
         return (f"{'Increases' if e['increases_with_B'] else 'Does not increase'} along B on every row "
-                f"(smallest step {e['smallest_increase_along_B']:+.4g} N·m); from B = 0.10 to 0.20 m "
+                f"(smallest step {e['smallest_increase_along_B']:+.4g} N m); from B = 0.10 to 0.20 m "
                 f"M grows by {rel} for D = 0.25 … 0.35 m.")
     if i == 6:
         bad = [s for s, ok in zip(e["slips"], e["decreasing_at_slip"]) if not ok]
@@ -373,7 +376,7 @@ def _report(claims, variants, soil: Soil, options: Options, sections, inputs: st
         + ", ".join(f"{key} = {float(q.from_model(getattr(soil, q.name))):.6g}" for key, q in SOIL_QUANTITIES.items()
                     if getattr(soil, q.name) is not None)
         + f"; pressure = {options.pressure.name}, bulldozing = "
-        f"{str(options.bulldozing).lower()}, θr = {np.degrees(float(options.theta_r)):g}°, ξ = {float(options.xi):g}, "
+        f"{str(options.bulldozing).lower()}, θr = {OPTION_QUANTITIES['theta_r_deg'].from_model(float(options.theta_r)):g}°, ξ = {float(options.xi):g}, "
         f"A1 = {float(options.A1):g}, A2 = {float(options.A2):g}, slip power of Ψ = {options.psi_slip_power}.",
         "",
         *([f"Sources of these values: {inputs}.", ""] if inputs else []),

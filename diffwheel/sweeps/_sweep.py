@@ -53,6 +53,7 @@ from ..model._params import (
     check_value,
     given,
     soil_preset,
+    to_model,
 )
 from ..runtime._host import code_fingerprint
 from ..runtime._io import atomic_path, check_output, exclusive_lock, replace_path, write_text
@@ -146,7 +147,7 @@ def sweep_devices(client) -> int:
 
 
 def sweep(soil: Soil | str = "liu2012", options: Options = Options(), *, diameter, width, load, slip,
-          yaw=math.radians(DEFAULT_YAW_DEG), store=None, chunk: int = DEFAULT_CHUNK,
+          yaw=to_model("yaw_deg", DEFAULT_YAW_DEG, math), store=None, chunk: int = DEFAULT_CHUNK,
           store_chunk: int = STORE_CHUNK, workers: int | None = None, scheduler=None, on_chunk=None,
           overwrite: bool = False, restart: bool = False, sources: dict | None = None, **parameters) -> xr.Dataset:
     """The model at every point of a grid; infeasible points are flagged, never raised.
@@ -240,7 +241,7 @@ class _Grid:
 
     def __call__(self, start: int, stop: int) -> dict:
         index = np.unravel_index(np.arange(start, stop), tuple(len(v) for v in self.coords.values()))
-        return {_DEGREES.get(k, k): np.deg2rad(v[i]) if k in _DEGREES else v[i]
+        return {_DEGREES.get(k, k): SETTABLE_QUANTITIES[k].to_model(v[i]) if k in _DEGREES else v[i]
                 for (k, v), i in zip(self.coords.items(), index)}
 
 
@@ -320,7 +321,7 @@ def grid_coordinates(soil: Soil, given: dict) -> dict:
         values = grid_values(values)  # the command line's grid, whichever way it is given
         q = POINT_QUANTITIES.get(key)
         if q is not None:  # an operating input, in the model's units (rad)
-            check_value(q.key, values, scale=180.0 / math.pi if q.degrees else 1.0)
+            check_value(q.key, values, scale=q.scale)
         else:
             check_value(key, values)
         coords[key] = values
