@@ -107,7 +107,7 @@ from .runtime._jax import (
 from .sweeps._batch import (
     evaluate_many as evaluate_many,
 )
-from .sweeps._sweep import GRID_KEYS as GRID_KEYS
+from .sweeps._files import write_csv as write_csv
+from .sweeps._files import write_netcdf as write_netcdf
+from .sweeps._grid import GRID_KEYS as GRID_KEYS
 from .sweeps._sweep import sweep as sweep
-from .sweeps._sweep import write_csv as write_csv
-from .sweeps._sweep import write_netcdf as write_netcdf

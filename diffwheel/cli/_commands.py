@@ -309,17 +309,11 @@ class _ProgressBar:
 
 def cmd_sweep(args) -> int:
     # Here, not at the top: xarray, pandas and zarr are slow to import and only sweeps need them.
-    from ..sweeps._sweep import (
-        WorkerError,
-        check_room,
-        check_sweep_output,
-        check_workers,
-        sweep,
-        sweep_client,
-        sweep_devices,
-        write_csv,
-        write_netcdf,
-    )
+    from ..sweeps._cluster import check_workers, sweep_client, sweep_devices
+    from ..sweeps._files import check_sweep_output, write_csv, write_netcdf
+    from ..sweeps._room import check_room
+    from ..sweeps._sweep import sweep
+    from ..sweeps._workers import WorkerError
 
     out = check_sweep_output(args.out, "--out", args.overwrite)
     store = out.suffix.lower() == ".zarr"
