@@ -26,7 +26,7 @@ from pathlib import Path
 
 import diffwheel as dw
 from diffwheel.calibration._data import skip_reasons
-from diffwheel.model._params import parse_setting
+from diffwheel.model._settings import parse_setting
 
 ROOT = Path(__file__).resolve().parents[1]
 SERIES = "steered_wheel_smooth"

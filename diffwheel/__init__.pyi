@@ -60,7 +60,6 @@ from .model._params import OPERATING_QUANTITIES as OPERATING_QUANTITIES
 from .model._params import OPTION_KEYS as OPTION_KEYS
 from .model._params import OPTION_QUANTITIES as OPTION_QUANTITIES
 from .model._params import POINT_QUANTITIES as POINT_QUANTITIES
-from .model._params import PRESETS as PRESETS
 from .model._params import SETTABLE_KEYS as SETTABLE_KEYS
 from .model._params import SOIL_KEYS as SOIL_KEYS
 from .model._params import SOIL_QUANTITIES as SOIL_QUANTITIES
@@ -69,13 +68,11 @@ from .model._params import Options as Options
 from .model._params import ParameterError as ParameterError
 from .model._params import Soil as Soil
 from .model._params import Wheel as Wheel
-from .model._params import build_inputs as build_inputs
 from .model._params import check_value as check_value
-from .model._params import load_toml as load_toml
-from .model._params import resolve_inputs as resolve_inputs
 from .model._params import soil_from_vector as soil_from_vector
-from .model._params import soil_preset as soil_preset
 from .model._params import soil_vector as soil_vector
+from .model._presets import PRESETS as PRESETS
+from .model._presets import soil_preset as soil_preset
 from .model._quadrature import clustered_rule as clustered_rule
 from .model._quadrature import gauss_legendre as gauss_legendre
 from .model._registry import Bound as Bound
@@ -83,6 +80,9 @@ from .model._registry import Quantity as Quantity
 from .model._rolling import RollingPerformance as RollingPerformance
 from .model._rolling import bulldozing_resistance as bulldozing_resistance
 from .model._rolling import rolling_performance as rolling_performance
+from .model._settings import build_inputs as build_inputs
+from .model._sources import load_toml as load_toml
+from .model._sources import resolve_inputs as resolve_inputs
 from .model._steering import SteeringMoment as SteeringMoment
 from .model._steering import lateral_bulldozing_moment as lateral_bulldozing_moment
 from .model._steering import lateral_friction_moment as lateral_friction_moment

@@ -11,7 +11,8 @@ import pytest
 
 import diffwheel as dw
 from diffwheel.cli._commands import main
-from diffwheel.model._params import ParameterError, parse_setting
+from diffwheel.model._params import ParameterError
+from diffwheel.model._settings import parse_setting
 
 POINT = ["evaluate", "--diameter", "0.3", "--width", "0.15", "--load", "49", "--slip", "0.3"]
 PROBLEM = ["--load", "32.7", "--diameter-range", "0.2", "0.4", "--width-range", "0.1", "0.2",
@@ -53,7 +54,7 @@ def test_numbers_are_ascii_decimals(capsys, flag, text):
 @pytest.mark.parametrize("text,value", [("49", 49.0), ("-2", -2.0), ("1e-3", 1e-3), (".5", 0.5), ("5.", 5.0),
                                         (" 3 ", 3.0), ("+1E2", 100.0)])
 def test_ascii_decimals_are_read_as_before(text, value):
-    from diffwheel.model._params import parse_number
+    from diffwheel.model._settings import parse_number
 
     assert parse_number(text) == value
     assert parse_number("inf") == math.inf and math.isnan(parse_number("nan"))

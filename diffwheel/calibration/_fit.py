@@ -53,7 +53,6 @@ import numpy as np
 from ..model._laws import Bekker, JanosiHanamoto
 from ..model._params import (
     BOUNDS,
-    DEFAULT_SOIL,
     NUMERIC_SOIL_KEYS,
     OPERATING_QUANTITIES,
     OPTION_KEYS,
@@ -64,15 +63,16 @@ from ..model._params import (
     ParameterError,
     Soil,
     Wheel,
-    build_inputs,
     check_value,
     given,
-    resolve_inputs,
     soil_from_vector,
     soil_vector,
 )
+from ..model._presets import DEFAULT_SOIL
 from ..model._registry import DIMENSIONLESS
 from ..model._rolling import rolling_performance
+from ..model._settings import build_inputs
+from ..model._sources import resolve_inputs
 from ..runtime._compile import jit
 from ._data import MEASURED_OUTPUTS, SD_SUFFIX, TestData, load_data
 

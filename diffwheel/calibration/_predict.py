@@ -37,13 +37,12 @@ from ..model._params import (
     ParameterError,
     Soil,
     Wheel,
-    build_inputs,
-    describe_inputs,
     given,
-    resolve_inputs,
     to_model,
 )
 from ..model._registry import display_unit
+from ..model._settings import build_inputs
+from ..model._sources import describe_inputs, resolve_inputs
 from ..runtime._compile import jit
 from ._data import MEASURED_OUTPUTS, TestData, load_data, skip_reasons
 

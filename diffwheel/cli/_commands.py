@@ -20,22 +20,18 @@ from ..calibration._data import INPUT_COLUMNS, MEASURED_OUTPUTS, OPTIONAL_INPUT_
 from ..calibration._fit import DEFAULT_STARTS
 from ..model._evaluate import OUTPUT_QUANTITIES, evaluate
 from ..model._params import (
-    DEFAULT_SOIL,
     NUMERIC_KEYS,
-    PRESETS,
     SETTABLE_QUANTITIES,
     ParameterError,
     Wheel,
     check_number,
     check_value,
-    describe_inputs,
-    input_sources,
-    parse_number,
-    parse_setting,
-    resolve_inputs,
     to_model,
 )
+from ..model._presets import DEFAULT_SOIL, PRESETS
 from ..model._registry import DIMENSIONLESS, display_unit
+from ..model._settings import parse_number, parse_setting
+from ..model._sources import describe_inputs, input_sources, resolve_inputs
 from ..optim._defaults import MISSION_CONFIDENCE, MISSION_OBJECTIVES, MISSION_SAMPLES, MISSION_STARTS
 from ..runtime._io import check_output, figure_suffixes
 from ..runtime._warnings import one_line, warn, warning_line

@@ -35,7 +35,8 @@ import xarray as xr
 import zarr
 
 from ..model._evaluate import DEFAULT_YAW_DEG
-from ..model._params import Options, ParameterError, Soil, soil_preset, to_model
+from ..model._params import Options, ParameterError, Soil, to_model
+from ..model._presets import soil_preset
 from ..runtime._io import check_output, write_text
 from ._batch import DEFAULT_CHUNK, chunk_size, collect, evaluate_range
 from ._cluster import _progress, _run, check_workers, sweep_client
