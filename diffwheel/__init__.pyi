@@ -8,9 +8,9 @@ from .analysis._sensitivity import sensitivity as sensitivity
 from .calibration._data import TestData as TestData
 from .calibration._data import data_files as data_files
 from .calibration._data import read_csv as read_csv
-from .calibration._fit import FIT_KEYS as FIT_KEYS
-from .calibration._fit import FitResult as FitResult
 from .calibration._fit import fit as fit
+from .calibration._fit_inputs import FIT_KEYS as FIT_KEYS
+from .calibration._fit_report import FitResult as FitResult
 from .calibration._predict import NORMALISERS as NORMALISERS
 from .calibration._predict import Prediction as Prediction
 from .calibration._predict import predict as predict

@@ -331,7 +331,7 @@ def _model_series(wheels, loads, slips, truth_deg=fd.TRUTH_DEG):
     """Noise-free columns from the model itself (the statistics' tests: the model is right)."""
     import jax.numpy as jnp
 
-    from diffwheel.calibration._fit import _model_rows, _predict
+    from diffwheel.calibration._fit_model import _model_rows, _predict
 
     rows = [(d, b, w, float(i)) for d, b in wheels for w in loads for i in slips]
     columns = {k: np.array(v) for k, v in zip(("diameter", "width", "load", "slip"), zip(*rows))}

@@ -37,62 +37,59 @@ exceeds one unit (100 % for a relative one), and it is named in words.
 optimistix is not used for the solve: its least-squares solvers minimise a sum of squares
 without bounds, and this objective is neither (the profiled noise makes it a sum of
 logarithms; the ranges make it a box-constrained problem whose active ends must be held).
+
+This module is the fit and its solve; the keys and priors asked for are `_fit_inputs`,
+the model at the data's rows `_fit_model`, the statistics at the minimum `_fit_stats`, and
+the result with its report, figures and soil file `_fit_report`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..model._laws import Bekker, JanosiHanamoto
 from ..model._params import (
     BOUNDS,
-    NUMERIC_SOIL_KEYS,
-    OPERATING_QUANTITIES,
     OPTION_KEYS,
     SOIL_KEYS,
     SOIL_QUANTITIES,
-    WHEEL_QUANTITIES,
     Options,
     ParameterError,
     Soil,
-    Wheel,
-    check_value,
     given,
     soil_from_vector,
     soil_vector,
 )
 from ..model._presets import DEFAULT_SOIL
-from ..model._registry import DIMENSIONLESS
-from ..model._rolling import rolling_performance
 from ..model._settings import build_inputs
 from ..model._sources import resolve_inputs
 from ..runtime._compile import jit
-from ._data import MEASURED_OUTPUTS, SD_SUFFIX, TestData, load_data
+from ._data import MEASURED_OUTPUTS, TestData, load_data
+from ._fit_inputs import (
+    check_priors,
+    parse_fit,
+    parse_prior_soil,
+    priors_from_soil,
+)
+from ._fit_model import _model_rows, _padded, _predict
+from ._fit_report import FitResult, _describe_group
+from ._fit_stats import (
+    _finite_or_none,
+    _rms,
+    _uncertainty,
+    noise_estimates,
+    prior_conflicts,
+    residual_statistics,
+)
 
-FIT_KEYS = NUMERIC_SOIL_KEYS
-# `--fit auto` chooses among these unless given its own candidates (`auto:KEY,KEY`): the
-# keys of the reference pressure–sinkage and shear laws and of the stress distribution
-# (c1, c2), which a single-wheel test series measures; γ and the side walls' K_lateral
-# are measured apart.
-AUTO_CANDIDATES = tuple(k for k in SOIL_KEYS if k != "K_lateral"
-                        and k in (*Bekker.soil_keys, *JanosiHanamoto.soil_keys, "c1", "c2"))
 # `--fit auto` keeps a set of keys in which every combination has a standard error of at
 # most this, in the keys' own scales (relative for a positive key), from the data alone.
 AUTO_STANDARD_ERROR = 0.5
 DEFAULT_STARTS = 16
-# A direction of the scaled Fisher matrix with an eigenvalue below this is undetermined:
-# its standard error exceeds one unit of the parameters' own scales (100 % relative).
-UNIDENTIFIABLE_EIGENVALUE = 1.0
-# Eigenvalues below this fraction of the largest are zero to float64 precision (an exact
-# degeneracy such as kc and kφ at one wheel width): no information at all.
-_SINGULAR = 1e-12
 # A positive key whose registry range starts at 0 is fitted from this fraction of its upper
 # end (of 1 where it has none): ln x needs a finite end, and below it the key is 0 to the
 # model's precision.
@@ -115,16 +112,11 @@ _CURVATURE = 1e-9
 # An estimated output's residual sum of squares is floored at ν_k·(this × the RMS of its
 # values)²: noise below it is the model's rounding, and ln S_k stays finite.
 _NOISE_FLOOR = 1e-9
-# The model follows the data unless an output's RMS residual exceeds this fraction of the
-# size of its measured values (the larger of their RMS about 0 and about their mean) and,
-# where σ is given, twice σ: a model that misses the data by as much as they are large.
-_LACK_OF_FIT = 0.5
 # A positive parameter fitted below this fraction of its start has collapsed to 0.
 _COLLAPSED = 1e-6
 _ROW_BUCKET = 8        # rows padded to a multiple of this: designs of similar size share one program
 _START_SPREAD_LOG = 1.0   # sd of the random starts in z = ln x (a factor ~2.7)
 _START_SPREAD_LINEAR = 0.15   # as a fraction of the box for the others
-PRIOR_CONFLICT = 3.0   # a fitted value more than this many prior sds from its prior is flagged
 CROSS_VALIDATION_GROUPS = {
     "wheel": ("diameter", "width", "grouser_height", "grouser_count"),
     "load": ("load",),
@@ -260,98 +252,6 @@ def _to_z(x, coordinates, fixed: dict, boxes) -> np.ndarray:
     return np.array(z)
 
 
-def fit_keys(keys, flag: str = "fit") -> tuple:
-    """The free parameters: a list of keys or a comma-separated string, each once, each a
-    numeric soil key (`FIT_KEYS`); `ParameterError` naming `flag` otherwise."""
-    if isinstance(keys, str):
-        keys = [k.strip() for k in keys.split(",")]
-    keys = tuple(keys)
-    if not keys or any(not k for k in keys):
-        raise ParameterError(f"{flag} takes a comma-separated list of soil keys, got {','.join(keys)!r}; "
-                             f"known: {', '.join(FIT_KEYS)}")
-    for k in keys:
-        if k not in FIT_KEYS:
-            raise ParameterError(f"{flag}: unknown key {k!r}; known: {', '.join(FIT_KEYS)}")
-        if keys.count(k) > 1:
-            raise ParameterError(f"{flag}: {k} is given more than once")
-    return keys
-
-
-def parse_fit(value, flag: str = "fit") -> tuple:
-    """`(keys, auto)`: the keys to fit, and whether `--fit auto` chooses among them
-    (`auto`: `AUTO_CANDIDATES`; `auto:KEY,KEY`: those)."""
-    if isinstance(value, str) and (value.strip() == "auto" or value.strip().startswith("auto:")):
-        text = value.strip()
-        return (fit_keys(text[5:], flag) if text.startswith("auto:") else AUTO_CANDIDATES), True
-    return fit_keys(value, flag), False
-
-
-def parse_prior(text: str) -> tuple[str, float, float]:
-    """`KEY=MEAN:SD` (the `--prior` option) as `(key, mean, sd)`."""
-    key, sep, value = text.partition("=")
-    mean, colon, sd = value.partition(":")
-    try:
-        if not (sep and colon):
-            raise ValueError
-        return key.strip(), float(mean), float(sd)
-    except ValueError:
-        raise ParameterError(f"--prior takes KEY=MEAN:SD (e.g. phi_deg=32:2), got {text!r}") from None
-
-
-def parse_prior_soil(text, flag: str = "--prior-soil") -> tuple[str, float]:
-    """`FILE.toml:REL_SD` (or a `(file, rel_sd)` pair) as `(file, rel_sd)`; the file is
-    read when the priors are made (`priors_from_soil`)."""
-    if isinstance(text, (tuple, list)) and len(text) == 2:
-        path, rel = text
-    else:
-        path, colon, rel = str(text).rpartition(":")
-        if not colon or not path:
-            raise ParameterError(f"{flag} takes FILE.toml:REL_SD (e.g. soil_tests.toml:0.3), got {text!r}")
-    try:
-        rel = float(rel)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{flag} takes FILE.toml:REL_SD, got a relative sd of {rel!r}") from None
-    if not (math.isfinite(rel) and rel > 0):
-        raise ParameterError(f"{flag}: the relative sd must be a finite number > 0, got {rel!r}")
-    return str(path), rel
-
-
-def priors_from_soil(path: str, rel_sd: float, keys) -> tuple[dict, list]:
-    """Gaussian priors from a soil file's values: mean the file's value, sd `rel_sd` of
-    it, for each of `keys` the file gives (itself or through its preset) and that is not
-    0 (a relative sd of 0 says nothing); `(priors, notes)`, the notes naming the keys left
-    without one."""
-    _, _, inputs = resolve_inputs(path)
-    priors, notes = {}, []
-    for key in keys:
-        entry = inputs[key]
-        if entry["source"] == "default":
-            notes.append(f"no prior on {key}: {path} does not give it")
-        elif entry["value"] == 0:
-            notes.append(f"no prior on {key}: it is 0 in {path}, and a relative sd of 0 says nothing")
-        else:
-            priors[key] = (float(entry["value"]), rel_sd * abs(float(entry["value"])))
-    return priors, notes
-
-
-def check_priors(priors: dict | None, keys: tuple, flag: str = "prior") -> dict:
-    """`{key: (mean, sd)}` checked: a fitted key, a mean in its range, sd > 0."""
-    out = {}
-    for key, value in (priors or {}).items():
-        if key not in keys:
-            known = "known" if key in FIT_KEYS else "unknown"
-            raise ParameterError(f"{flag} on {key!r}, which is not fitted ({known} key; fitted: {', '.join(keys)})")
-        try:
-            mean, sd = (float(v) for v in value)
-        except (TypeError, ValueError):
-            raise ParameterError(f"{flag} on {key} must be (mean, sd), got {value!r}") from None
-        check_value(key, mean)
-        if not (math.isfinite(sd) and sd > 0):
-            raise ParameterError(f"{flag} on {key}: sd must be a finite number > 0, got {sd!r}")
-        out[key] = (mean, sd)
-    return out
-
-
 def too_few(count: int, p: int, where: str, what: str = "") -> ParameterError | None:
     """The one rule on the amount of data, stated once: a fit needs more measured values
     than fitted parameters — in all, and of each output whose noise it estimates (with as
@@ -364,28 +264,6 @@ def too_few(count: int, p: int, where: str, what: str = "") -> ParameterError | 
 
 
 # --- the compiled solve -----------------------------------------------------------------
-
-def _predict(x, base: Soil, options: Options, rows: dict, keys):
-    """The measured outputs at every row, `(rows, outputs)`, and their status `(rows,)`.
-    `rows`: the input columns (`_model_rows`), in model units."""
-    soil = soil_from_vector(x, base, keys)
-
-    def one(point):
-        wheel = Wheel(diameter=point["diameter"], width=point["width"], grouser_height=point.get("grouser_height"),
-                      grouser_count=point.get("grouser_count"))
-        r = rolling_performance(wheel, soil, point["load"], point["slip"], options,
-                                slip_angle=point.get("slip_angle"), throw=False)
-        return jnp.stack([getattr(r, k) for k in MEASURED_OUTPUTS]), r.status
-
-    return jax.vmap(one)(rows)
-
-
-def _model_rows(inputs: dict, length: int | None = None) -> dict:
-    """`{model name: array}` of a table's input columns, in model units (the slip angle in
-    rad), padded to `length` rows by repeating the first."""
-    quantities = {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES}
-    return {quantities[k].name: jnp.asarray(_padded(np.asarray(quantities[k].to_model(v)), length or len(v), None))
-            for k, v in inputs.items()}
 
 
 def levenberg_marquardt(fn, objective, z0, lo, hi, max_steps: int = _MAX_STEPS, tolerance: float = _TOLERANCE):
@@ -521,365 +399,6 @@ def _solve(z_starts, use, problem, base, options, keys, coordinates):
     return jax.vmap(lane)(z_starts, use)
 
 
-@jit(static_argnames=("keys",))
-def _curves(x, base, options, rows, keys):
-    """Predictions and their Jacobian ∂f/∂x at the points of the fitted curves."""
-    f = lambda y: _predict(y, base, options, rows, keys)[0]  # noqa: E731
-    return f(x), jax.jacfwd(f)(x)
-
-
-# --- the result -------------------------------------------------------------------------
-
-def _finite_or_none(v):
-    return float(v) if v is not None and math.isfinite(v) else None
-
-
-def _rms(values) -> float:
-    """RMS of `values` without overflow (a 1e308 residual squares to inf)."""
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        return math.nan
-    top = float(np.max(np.abs(values)))
-    if top == 0 or not math.isfinite(top):
-        return top
-    return top * math.sqrt(float(np.mean((values / top) ** 2)))
-
-
-@dataclasses.dataclass(frozen=True)
-class FitResult:
-    """A calibrated soil with its uncertainties.
-
-    **Fields:**
-
-    - `keys`: the fitted parameters, in order (`phi_deg` in degrees, SI otherwise).
-    - `values`, `stderr`: `{key: float}`; a stderr is `inf` where the data and priors
-      carry no information at all on the parameter (see `unidentifiable`).
-    - `at_bound`: `{key: None | "lower" | "upper"}`: a value within `BOUND_MARGIN` of its
-      box's width of an end of its range (the joint ranges included); `bounds`: each in words.
-    - `covariance`: `(p, p)` Gauss–Newton covariance (JᵀWJ + P)⁻¹ in the keys' units,
-      priors included; NaN in the rows and columns of a key with no information at all
-      (an infinite stderr), whose variance is undefined.
-    - `correlation`: `(p, p)` the covariance as correlations (of the floored covariance
-      where a key has no information: ±1 along the degeneracy).
-    - `unidentifiable`: one sentence per parameter or combination the data do not
-      determine (empty if they determine all).
-    - `residuals`: `{output: {"rms": …, "rms_relative": …}}` per measured output, the
-      RMS of fitted − measured and that over (max − min) of the measured values.
-    - `noise`: `{output: {"sd": σ, "estimated": bool}}`: the σ the fit used (an output
-      with `_sd` columns: their RMS; estimated: σ̂_k = √(S_k/ν_k) at the minimum).
-    - `converged`: the solve met its tolerance at a minimum inside the boxes (step and
-      Newton decrement below tolerance, no end held against a gradient pointing inwards,
-      the Hessian of the objective positive semi-definite in the free directions);
-      `message` says which did not, and what to try.
-    - `follows_data`: no output's RMS residual exceeds half the size of its measured values
-      (the larger of their RMS about 0 and about their mean; and, where σ is given, 2σ):
-      False for data no soil in the ranges can fit.
-    - `prior_conflicts`: a sentence per fitted value more than `PRIOR_CONFLICT` prior sds
-      from its prior.
-    - `starts`, `iterations`: starts run; steps of the best one.
-    - `chi_squared`: Σ ((f − y)/σ)² with σ as used, priors included; `measurements`: N.
-    - `soil`, `options`, `inputs`: the fitted soil, the options, and every soil and option
-      value with its source (`resolve_inputs`; the fitted keys' source is the fit).
-    - `data`, `predictions`: the test series and the fitted outputs `(rows, outputs)`.
-    - `priors`: `{key: (mean, sd)}`; `notes`: sentences on how the priors were made.
-    - `cross_validation`: the leave-one-group-out result (`fit(..., cross_validate=BY)`),
-      or None; `auto`: how `--fit auto` chose the keys, or None.
-    """
-
-    keys: tuple
-    values: dict
-    stderr: dict
-    covariance: np.ndarray
-    correlation: np.ndarray
-    unidentifiable: list
-    residuals: dict
-    noise: dict
-    converged: bool
-    message: str
-    starts: int
-    iterations: int
-    chi_squared: float
-    measurements: int
-    soil: Soil
-    options: Options
-    inputs: dict
-    data: TestData
-    predictions: np.ndarray
-    priors: dict
-    at_bound: dict = dataclasses.field(default_factory=dict)
-    bounds: list = dataclasses.field(default_factory=list)
-    follows_data: bool = True
-    prior_conflicts: list = dataclasses.field(default_factory=list)
-    notes: list = dataclasses.field(default_factory=list)
-    cross_validation: dict | None = None
-    auto: dict | None = None
-    internal: dict | None = dataclasses.field(default=None, repr=False, compare=False)
-
-    def as_json(self) -> dict:
-        """The `diffwheel fit --json` object: `parameters` (value, stderr, at_bound),
-        `converged`, `follows_data`, `message`, `residuals`, `correlation`,
-        `unidentifiable`, `bounds`, `starts`; `prior_conflicts` with priors,
-        `cross_validation` and `auto` when asked for. A stderr with no information is null."""
-        out = {
-            "parameters": {k: {"value": self.values[k], "stderr": _finite_or_none(self.stderr[k]),
-                               "at_bound": self.at_bound.get(k)} for k in self.keys},
-            "converged": bool(self.converged),
-            "follows_data": bool(self.follows_data),
-            "message": self.message,
-            "residuals": {k: {"rms": _finite_or_none(v["rms"]), "rms_relative": _finite_or_none(v["rms_relative"])}
-                          for k, v in self.residuals.items()},
-            "correlation": {a: {b: _finite_or_none(self.correlation[i, j]) for j, b in enumerate(self.keys)}
-                            for i, a in enumerate(self.keys)},
-            "unidentifiable": list(self.unidentifiable),
-            "bounds": list(self.bounds),
-            "starts": int(self.starts),
-        }
-        if self.priors:
-            out["prior_conflicts"] = list(self.prior_conflicts)
-        if self.cross_validation is not None:
-            out["cross_validation"] = self.cross_validation
-        if self.auto is not None:
-            out["auto"] = self.auto
-        return out
-
-    def details(self) -> dict:
-        """`as_json` and what fit.json adds: the covariance (null for a key with no
-        information), noise, priors, sources."""
-        cov = {a: {b: _finite_or_none(self.covariance[i, j]) for j, b in enumerate(self.keys)}
-               for i, a in enumerate(self.keys)}
-        return {**self.as_json(), "covariance": cov, "noise": self.noise,
-                "priors": {k: {"mean": m, "sd": s} for k, (m, s) in self.priors.items()}, "notes": list(self.notes),
-                "iterations": int(self.iterations), "chi_squared": _finite_or_none(self.chi_squared),
-                "measurements": self.measurements, "data": self.data.source, "inputs": self.inputs}
-
-    def soil_toml(self) -> str:
-        """A soil file with every soil key (the fitted ones at their fitted values) and the
-        options that are not at their defaults: `--soil FILE` reproduces the fitted model."""
-        lines = [f"# Soil fitted by `diffwheel fit` to {self.data.source} ({self.measurements} measurements).",
-                 f"# Fitted: {', '.join(self.keys)}; each with its standard error. Other keys as given.", ""]
-        for key in SOIL_KEYS + OPTION_KEYS:
-            entry = self.inputs[key]
-            if key in OPTION_KEYS and entry["source"] == "default":
-                continue
-            if key in SOIL_KEYS and getattr(self.soil, SOIL_QUANTITIES[key].name) is None:
-                continue      # left out (a law's key that no law in use reads): left out again
-            value = entry["value"]
-            text = (str(value).lower() if isinstance(value, bool) else json.dumps(value) if isinstance(value, str)
-                    else repr(float(value)) if isinstance(value, float) else str(value))
-            if key in self.keys:
-                side = self.at_bound.get(key)
-                note = f"  # ± {self.stderr[key]:.3g} (fitted{f', at the {side} end of its range' if side else ''})"
-            else:
-                note = f"  # {entry['source']}"
-            lines.append(f"{key} = {text}{note}")
-        return "\n".join(lines) + "\n"
-
-    def report(self, figure: str | None = "fit.png", cv_figure: str | None = "cv.png") -> str:
-        """REPORT.md: the fit in words and tables."""
-        unit = {k: "" if SOIL_QUANTITIES[k].unit == DIMENSIONLESS else SOIL_QUANTITIES[k].unit for k in self.keys}
-        state = ("converged" if self.converged and self.follows_data else
-                 "converged, but the model does NOT follow these data" if self.converged else "NOT converged")
-        out = ["# Soil calibration", "",
-               f"Fitted {', '.join(self.keys)} to {self.measurements} measurements of "
-               f"{', '.join(self.residuals)} in {self.data.source} ({self.data.rows} rows), by maximum likelihood "
-               f"with each estimated noise profiled out and the model's exact Jacobian (projected "
-               f"Levenberg–Marquardt inside the ranges, {self.starts} starts; {state}, {self.iterations} steps from "
-               f"the best start; χ² = {self.chi_squared:.4g}).", ""]
-        if not (self.converged and self.follows_data):
-            out += [f"**{'Not converged' if not self.converged else 'Does not follow the data'}:** {self.message}", ""]
-        out += ["| parameter | value | standard error | relative | at an end | prior |", "|---|---|---|---|---|---|"]
-        for k in self.keys:
-            v, s = self.values[k], self.stderr[k]
-            rel = f"{s / abs(v):.2%}" if v and math.isfinite(s) else "–"
-            prior = f"{self.priors[k][0]:.6g} ± {self.priors[k][1]:.3g}" if k in self.priors else "–"
-            out.append(f"| `{k}` | {v:.6g} {unit[k]} | {s:.3g} {unit[k]} | {rel} | {self.at_bound.get(k) or '–'} "
-                       f"| {prior} |")
-        out += ["", "Standard errors are from the Gauss–Newton covariance (JᵀWJ + P)⁻¹, priors included: "
-                "an interval of ±2 standard errors holds the truth in about 95 % of repeated tests if the noise is "
-                "Gaussian and the model right (one-sided for a parameter at an end of its range)."]
-        if self.bounds:
-            out += ["", "## Parameters at an end of their range", ""] + [f"- {s}" for s in self.bounds]
-        if self.priors:
-            out += ["", "## Fitted values against their priors", ""]
-            out += [f"- {s}" for s in self.prior_conflicts] or [
-                f"Every fitted value is within {PRIOR_CONFLICT:g} prior standard deviations of its prior."]
-            out += [f"- {s}" for s in self.notes]
-        if self.auto is not None:
-            out += ["", "## Which parameters the data determine (`--fit auto`)", "", self.auto["summary"], ""]
-            out += [f"- `{k}` fixed at {v['value']:.6g} ({v['source']}): {v['reason']}"
-                    for k, v in self.auto["fixed"].items()]
-        out += ["", "## What the data do not determine", ""]
-        out += [f"- {s}" for s in self.unidentifiable] or ["Every fitted parameter is determined (no direction of "
-                                                          "the scaled Fisher matrix has a standard error above 100 %)."]
-        out += ["", "## Correlations", "", "| | " + " | ".join(f"`{k}`" for k in self.keys) + " |",
-                "|---|" + "---|" * len(self.keys)]
-        for i, a in enumerate(self.keys):
-            out.append(f"| `{a}` | " + " | ".join(f"{self.correlation[i, j]:+.3f}" for j in range(len(self.keys))) + " |")
-        out += ["", "## Residuals and noise", "", "| output | RMS residual | RMS / range | noise σ used |",
-                "|---|---|---|---|"]
-        for k, r in self.residuals.items():
-            n = self.noise[k]
-            rel = f"{r['rms_relative']:.2%}" if r["rms_relative"] is not None else "–"
-            out.append(f"| {k} | {r['rms']:.4g} | {rel} | {n['sd']:.4g} "
-                       f"({'estimated from the residuals' if n['estimated'] else f'given ({k}{SD_SUFFIX})'}) |")
-        if figure:
-            out += ["", f"![measured against fitted]({figure})", "",
-                    "Points: measurements. Lines: the fitted model; dark band ±2σ of the fitted curve (parameter "
-                    "uncertainty), light band ±2σ of a new measurement (with the noise)."]
-        if self.cross_validation is not None:
-            out += _cv_report(self.cross_validation, cv_figure)
-        return "\n".join(out) + "\n"
-
-    def figure(self, points: int = 41):
-        """fit.png: one panel per measured output against slip, one line per wheel and
-        load, with ±2σ bands of the fitted curve and of a new measurement."""
-        from ..runtime._io import pyplot
-
-        plt = pyplot()
-        data, outputs = self.data, list(self.residuals)
-        groups = sorted({_group(data, r) for r in range(data.rows)})
-        grid = {g: np.linspace(*_slip_span(data, g), points) for g in groups}
-        others = [k for k in data.inputs if k != "slip"]
-        curves = {k: np.concatenate([np.full(points, g[j]) for g in groups]) for j, k in enumerate(others)}
-        rows = _model_rows({**curves, "slip": np.concatenate([grid[g] for g in groups])})
-        x = jnp.asarray([self.values[k] for k in self.keys])
-        pred, jac = (np.asarray(a) for a in _curves(x, self.soil, self.options, rows, self.keys))
-        with np.errstate(invalid="ignore", over="ignore"):
-            band = np.sqrt(np.maximum(np.einsum("nkp,pq,nkq->nk", jac, self.covariance, jac), 0.0))
-        fig, axes = plt.subplots(1, len(outputs), figsize=(4.2 * len(outputs), 3.6), squeeze=False)
-        colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-        for a, key in enumerate(outputs):
-            ax, j = axes[0, a], MEASURED_OUTPUTS.index(key)
-            noise = self.noise[key]["sd"]
-            for g_index, g in enumerate(groups):
-                colour = colours[g_index % len(colours)]
-                span = slice(g_index * points, (g_index + 1) * points)
-                y, s = pred[span, j], band[span, j]
-                ax.fill_between(grid[g], y - 2 * np.hypot(s, noise), y + 2 * np.hypot(s, noise), color=colour,
-                                alpha=0.12, lw=0)
-                ax.fill_between(grid[g], y - 2 * s, y + 2 * s, color=colour, alpha=0.3, lw=0)
-                ax.plot(grid[g], y, color=colour, lw=1.2,
-                        label=_describe_group(data, g) if a == 0 else None)
-                rows_g = [r for r in range(data.rows) if _group(data, r) == g and data.measured[r, j]]
-                yerr = 2 * data.sd[rows_g, j] if np.isfinite(data.sd[rows_g, j]).all() else None
-                ax.errorbar(data.inputs["slip"][rows_g], data.values[rows_g, j], yerr=yerr, fmt="o", ms=3.5,
-                            color=colour, lw=0.8)
-            q = _output_quantity(key)
-            ax.set_xlabel("slip i")
-            ax.set_ylabel(f"{key} ({q.unit})")
-            ax.grid(alpha=0.3)
-        if len(groups) <= 10:
-            axes[0, 0].legend(fontsize=7)
-        fig.tight_layout()
-        return fig
-
-    def cv_figure(self):
-        """cv.png: per output, each held-out measurement against its prediction by the fit
-        that left its group out (and against the full fit's, grey), with the 1:1 line."""
-        from ..runtime._io import pyplot
-
-        plt = pyplot()
-        cv, data = self.cross_validation, self.data
-        outputs = list(cv["outputs"])
-        fig, axes = plt.subplots(1, len(outputs), figsize=(4.2 * len(outputs), 3.8), squeeze=False)
-        colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-        held = np.asarray(self.internal["cv_predictions"])
-        labels = self.internal["cv_labels"]
-        for a, key in enumerate(outputs):
-            ax, j = axes[0, a], MEASURED_OUTPUTS.index(key)
-            m = data.measured[:, j]
-            ax.plot(data.values[m, j], self.predictions[m, j], "o", color="0.7", ms=3, label="fit to every group")
-            for g_index, group in enumerate(cv["groups"]):
-                rows = np.flatnonzero((labels == g_index) & m)
-                ax.plot(data.values[rows, j], held[rows, j], "o", ms=4, color=colours[g_index % len(colours)],
-                        label=f"{group['group']} left out" if a == 0 and len(cv["groups"]) <= 10 else None)
-            finite = np.concatenate([data.values[m, j], held[m, j][np.isfinite(held[m, j])]])
-            lo, hi = float(finite.min()), float(finite.max())
-            ax.plot([lo, hi], [lo, hi], "k-", lw=0.8)
-            q = _output_quantity(key)
-            ax.set_xlabel(f"measured {key} ({q.unit})")
-            ax.set_ylabel(f"predicted ({q.unit})")
-            ax.set_title(f"{key}: prediction RMS {cv['outputs'][key]['prediction_rms']:.3g}, "
-                         f"fit RMS {cv['outputs'][key]['fit_rms']:.3g}", fontsize=8)
-            ax.grid(alpha=0.3)
-        axes[0, 0].legend(fontsize=7)
-        fig.suptitle(f"Leave one {cv['by']} out: each group predicted by the fit without it", fontsize=9)
-        fig.tight_layout()
-        return fig
-
-    def write(self, out: str | Path, figure: bool = True) -> list:
-        """Write soil.toml, fit.json, REPORT.md (and fit.png, and cv.png after a
-        cross-validation) into the folder `out`; each file atomically, the figures (the
-        only step that can fail on the data) first.
-
-        **Returns:** the paths written.
-        """
-        from ..runtime._io import save_figure, write_text
-
-        out = Path(out)
-        paths = []
-        if figure:
-            figures = [("fit.png", self.figure)] + ([("cv.png", self.cv_figure)] if self.cross_validation else [])
-            for name, make in figures:
-                save_figure(make(), out / name, dpi=130)
-                paths.append(out / name)
-        for name, text in (("soil.toml", self.soil_toml()), ("fit.json", json.dumps(self.details(), indent=2) + "\n"),
-                           ("REPORT.md", self.report("fit.png" if figure else None, "cv.png" if figure else None))):
-            write_text(out / name, text)
-            paths.append(out / name)
-        return paths
-
-
-def _cv_report(cv: dict, figure: str | None) -> list:
-    out = ["", f"## How well it predicts: leave one {cv['by']} out", "",
-           f"Each of the {len(cv['groups'])} groups ({cv['by']}) was left out in turn, the fit repeated on the "
-           "others (from the full fit's values, all folds in one vectorised solve) and the left-out group "
-           "predicted. A prediction error near the fit's residual and the noise says the calibration transfers "
-           "across the groups; a larger one, that it holds only for the data it saw.", "",
-           "| output | prediction RMS (left out) | mean prediction error | fit RMS residual | noise σ |",
-           "|---|---|---|---|---|"]
-    for k, v in cv["outputs"].items():
-        out.append(f"| {k} | {v['prediction_rms']:.4g} | {v['prediction_bias']:+.4g} | {v['fit_rms']:.4g} | "
-                   f"{v['noise_sd']:.4g} |")
-    out += ["", "| group left out | rows | converged | " + " | ".join(f"{k} RMS" for k in cv["outputs"]) + " |",
-            "|---|---|---|" + "---|" * len(cv["outputs"])]
-    for g in cv["groups"]:
-        out.append(f"| {g['group']} | {g['rows']} | {'yes' if g['converged'] else 'no'} | "
-                   + " | ".join("–" if g["prediction_rms"].get(k) is None else f"{g['prediction_rms'][k]:.4g}"
-                                for k in cv["outputs"]) + " |")
-    if figure:
-        out += ["", f"![left-out groups against their predictions]({figure})"]
-    return out
-
-
-def _output_quantity(key):
-    from ..model._evaluate import OUTPUT_QUANTITIES
-
-    return OUTPUT_QUANTITIES[key]
-
-
-def _group(data: TestData, row: int) -> tuple:
-    """The wheel and operating point of `row` but its slip: one curve of the figure."""
-    return tuple(float(v[row]) for k, v in data.inputs.items() if k != "slip")
-
-
-def _describe_group(data: TestData, group: tuple, names=None) -> str:
-    """"D 0.3 m, B 0.15 m, W 49 N", in the registry's symbols and the columns' units."""
-    quantities = {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES}
-    names = names if names is not None else [k for k in data.inputs if k != "slip"]
-
-    def unit(q):
-        return "°" if q.degrees else "" if q.unit == DIMENSIONLESS else f" {q.unit}"
-
-    return ", ".join(f"{quantities[k].symbol} {v:g}{unit(quantities[k])}" for k, v in zip(names, group))
-
-
-def _slip_span(data: TestData, group) -> tuple:
-    rows = [r for r in range(data.rows) if _group(data, r) == group]
-    slips = data.inputs["slip"][rows]
-    return float(slips.min()), float(slips.max()) if slips.max() > slips.min() else float(slips.min()) + 1e-3
-
-
 # --- the fit ----------------------------------------------------------------------------
 
 def _inputs(soil, settings):
@@ -909,77 +428,6 @@ def _starts(x0, coordinates, fixed, boxes, starts: int, seed: int) -> np.ndarray
             z.append(min(max(value + spread * rng.standard_normal(), a + inner), b - inner))
         out.append(z)
     return np.array(out)
-
-
-def _padded(array: np.ndarray, rows: int, fill) -> np.ndarray:
-    pad = rows - len(array)
-    if pad == 0:
-        return array
-    filler = np.repeat(array[:1], pad, axis=0) if fill is None else np.full((pad,) + array.shape[1:], fill)
-    return np.concatenate([array, filler])
-
-
-def _describe_direction(v, se, coordinates, singular) -> str:
-    """One undetermined direction `v` (unit vector in the scaled coordinates) in words."""
-    # Every parameter that moves along it by more than 2 % of the largest move, at most four.
-    order = [j for j in np.argsort(-np.abs(v)) if abs(v[j]) >= 0.02][:4]
-    how = "no information on it" if singular else f"standard error {se:.2g}{' relative' if coordinates[order[0]].log else ''}"
-    if len(order) == 1:
-        return f"{coordinates[order[0]].key} is not determined by these data ({how})"
-    names = [coordinates[j].key for j in order]
-    if len(order) == 2:
-        a, b = order
-        w = np.array([v[b], -v[a]])
-        w = w / np.linalg.norm(w) * (1 if w[0] >= 0 else -1)
-        combination = (f"{w[0]:.2f}·{coordinates[a].scale_name} {'+' if w[1] >= 0 else '−'} "
-                       f"{abs(w[1]):.2f}·{coordinates[b].scale_name}")
-        return (f"{names[0]} and {names[1]}: only the combination {combination} is determined by these data, "
-                f"not each ({'no information on the other' if singular else f'the other direction has a standard error of {se:.2g}'})")
-    sign = 1 if v[order[0]] >= 0 else -1
-    terms = " ".join(f"{'+' if sign * v[j] >= 0 else '−'} {abs(v[j]):.2f}·{coordinates[j].scale_name}"
-                     for j in order).lstrip("+ ")
-    return (f"{', '.join(names[:-1])} and {names[-1]}: the combination {terms} is not determined by these data "
-            f"({how}); only combinations across it are")
-
-
-def _uncertainty(data_s, prior_weight, x, coordinates):
-    """(covariance, correlation, stderr, unidentifiable sentences) from the data's Fisher
-    matrix in the parameters' own scales (t = ln x or x) and the priors' weights (1/sd
-    in x), in the parameters' units. A key with no information at all has an infinite
-    stderr and NaN covariance; the correlations are those of the floored covariance."""
-    scale = np.array([abs(v) if c.log else 1.0 for v, c in zip(x, coordinates)])
-    data_s = np.nan_to_num(data_s, nan=0.0, posinf=0.0, neginf=0.0)
-    total_s = data_s + np.diag((prior_weight * scale) ** 2)
-    lam_d, vec_d = np.linalg.eigh(data_s)
-    top = max(float(lam_d.max()), 0.0)
-    sentences = []
-    for k in np.argsort(lam_d):
-        lam = float(lam_d[k])
-        if lam >= UNIDENTIFIABLE_EIGENVALUE:
-            break
-        v = vec_d[:, k]
-        singular = lam <= _SINGULAR * top
-        text = _describe_direction(v, 1 / math.sqrt(lam) if lam > 0 else math.inf, coordinates, singular)
-        determined = float(v @ total_s @ v)
-        if determined >= UNIDENTIFIABLE_EIGENVALUE:
-            with_prior = [c.key for c, w in zip(coordinates, prior_weight) if w > 0 and abs(v[coordinates.index(c)]) > 0.2]
-            text += (f"; the prior{'s' if len(with_prior) > 1 else ''} on {' and '.join(with_prior)} "
-                     f"set{'' if len(with_prior) > 1 else 's'} it" if with_prior else "; the priors set it")
-        sentences.append(text)
-    lam_t, vec_t = np.linalg.eigh(total_s)
-    top_t = max(float(lam_t.max()), 0.0)
-    floor = _SINGULAR * top_t if top_t > 0 else 1.0
-    cov_s = (vec_t / np.maximum(lam_t, floor)) @ vec_t.T
-    sd_s = np.sqrt(np.diag(cov_s))
-    correlation = cov_s / np.outer(sd_s, sd_s)
-    stderr = sd_s * scale
-    for k in np.flatnonzero(lam_t <= floor):
-        stderr[np.abs(vec_t[:, k]) > 1e-6] = math.inf
-    covariance = cov_s * np.outer(scale, scale)
-    none = ~np.isfinite(stderr)
-    covariance[none, :] = np.nan
-    covariance[:, none] = np.nan
-    return covariance, correlation, stderr, sentences
 
 
 def _status_error(data: TestData, row: int, status: int, where: str) -> ParameterError:
@@ -1143,19 +591,7 @@ def _fit_once(problem: _Problem, inputs: dict, starts: int, seed: int, notes: li
     at_bound, failures, pushed = _minimum_check(out, best, problem)
 
     pred = out["pred"][best, : table.rows]
-    measured = table.measured
-    noise, weight = {}, problem.weight.copy()
-    for j, k in enumerate(MEASURED_OUTPUTS):
-        m = measured[:, j]
-        if not m.any():
-            continue
-        if problem.estimated[j]:
-            nu = float(out["nu"][best][j])
-            sd = math.sqrt(max(float(out["sums"][best][j]), 0.0) / nu) if nu > 0 else math.nan
-            noise[k] = {"sd": sd, "estimated": True}
-            weight[m, j] = 1.0 / sd if sd > 0 else 0.0
-        else:
-            noise[k] = {"sd": _rms(table.sd[m, j]), "estimated": False}
+    noise, weight = noise_estimates(table, problem.estimated, problem.weight, out["nu"][best], out["sums"][best])
     jac = out["jac"][best, : table.rows]            # ∂f/∂x: (rows, outputs, p)
     scale = np.array([abs(v) if c.log else 1.0 for v, c in zip(x, coordinates)])
     with np.errstate(over="ignore", invalid="ignore"):
@@ -1168,21 +604,7 @@ def _fit_once(problem: _Problem, inputs: dict, starts: int, seed: int, notes: li
             sentences.append(f"{c.key} runs to 0 ({value:.3g}, from {start:.3g} at the start): these data are "
                              f"explained as well or better without it, and its standard error holds only near 0")
 
-    residuals, lack = {}, []
-    for j, k in enumerate(MEASURED_OUTPUTS):
-        m = measured[:, j]
-        if not m.any():
-            continue
-        values = table.values[m, j]
-        res = pred[m, j] - values
-        span = float(values.max() - values.min())
-        rms = _rms(res)
-        residuals[k] = {"rms": rms, "rms_relative": rms / span if span > 0 else None}
-        size = max(_rms(values - values.mean()), _rms(values))
-        sd_given = None if problem.estimated[j] else noise[k]["sd"]
-        if rms > _LACK_OF_FIT * size and (sd_given is None or rms > 2 * sd_given):
-            lack.append(f"the RMS residual of {k}, {rms:.4g}, is {rms / size:.0%} of the size of its measured values "
-                        f"(their RMS about 0, or about their mean if larger)")
+    residuals, lack = residual_statistics(table, pred, problem.estimated, noise)
 
     bounds = []
     for j, (c, side) in enumerate(zip(coordinates, at_bound.values())):
@@ -1198,12 +620,7 @@ def _fit_once(problem: _Problem, inputs: dict, starts: int, seed: int, notes: li
             why = "it sits at the end, where the data put it"
         bounds.append(f"{c.key} is at {where}: {why}; its standard error holds on one side only")
 
-    conflicts = []
-    for k, (mean, sd) in problem.priors.items():
-        distance = abs(x[keys.index(k)] - mean) / sd
-        if distance > PRIOR_CONFLICT:
-            conflicts.append(f"{k} = {x[keys.index(k)]:.4g} is {distance:.1f} prior standard deviations from its "
-                             f"prior {mean:.4g} ± {sd:.3g}: the data and the prior disagree")
+    conflicts = prior_conflicts(problem.priors, keys, x)
     advice = ("try more --starts, a start nearer the data (--soil, --set), priors on the keys the data do not "
               "determine (--prior, --prior-soil), or fewer keys (--fit auto)")
     if failures:

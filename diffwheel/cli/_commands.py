@@ -617,7 +617,8 @@ def _settings(args) -> dict:
 
 
 def cmd_fit(args) -> int:
-    from ..calibration._fit import CROSS_VALIDATION_GROUPS, check_priors, fit, parse_fit, parse_prior, parse_prior_soil
+    from ..calibration._fit import CROSS_VALIDATION_GROUPS, fit
+    from ..calibration._fit_inputs import check_priors, parse_fit, parse_prior, parse_prior_soil
     from ..model._params import SOIL_QUANTITIES
 
     if args.out:
