@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import numpy as np
@@ -9,8 +11,10 @@ import numpy as np
 from ..runtime._compile import jit
 from ._contact import Status, load_capacity
 from ._indices import comprehensive_index, steering_index, traction_index
+from ._laws import PRESSURE_LAWS
 from ._params import (
     INPUT_QUANTITIES,
+    SOIL_QUANTITIES,
     Options,
     ParameterError,
     Soil,
@@ -33,6 +37,11 @@ from ._rolling import (
 from ._steering import SteeringMoment, steering_moment_parts
 
 DEFAULT_YAW_DEG = 25.0
+# The soil keys that set the sinkage under any pressure law, but the laws' extension keys
+# (those with a default, which leaves the reference law as it is): a failed solve names them.
+_SINKAGE_KEYS = tuple(k for k, q in SOIL_QUANTITIES.items()
+                      if any(k in law.soil_keys for law in PRESSURE_LAWS.values())
+                      and Soil.__dataclass_fields__[q.name].default is dataclasses.MISSING)
 
 
 _PARTS = ("shear", "longitudinal", "lateral_bulldozing", "lateral_friction")
@@ -184,7 +193,7 @@ def evaluate(wheel: Wheel, soil: Soil, load, slip, yaw, options: Options = Optio
         # far too small for the soil's stiffness) or the stresses overflow: name the
         # inputs that set the sinkage, so that the extreme one can be seen.
         given = {"diameter": wheel.diameter, "width": wheel.width, "load": load,
-                 **{k: getattr(soil, k) for k in ("n", "kc", "kphi", "c", "gamma")}}
+                 **{k: getattr(soil, SOIL_QUANTITIES[k].name) for k in _SINKAGE_KEYS}}
         raise ParameterError(
             f"{Status.NOT_CONVERGED.message} ("
             + ", ".join(f"{k} = {float(v):g}" for k, v in given.items())
