@@ -107,10 +107,14 @@ def sinkage_exponent(slip, soil):
     point: σ = k_eq (cos ϑ − cos θf)^n(i) of the rolling wheel (front and rear
     region), hence the steering wheel's σ_s = σ/ξ at the slip the wheel rolled
     at, and the r^n(i) or (r/B)^n(i) factor of k_eq (``pressure_coefficient``).
+    Soil key ``n2`` (0 when absent) adds n2·i², the slip magnitude's term of
+    docs/model.md, "Slip sinkage" (its lateral part, n2·sin²β_s, is added by
+    ``steered`` at a slip angle).
     Raises ValueError unless n(i) > 0.
     """
     n1 = soil.get("n1", 0.0)
     n_i = soil["n"] + n1 * slip if n1 != 0.0 else soil["n"]
+    n_i += soil.get("n2", 0.0) * slip ** 2
     if not n_i > 0.0:
         raise ValueError(f"sinkage exponent n(i) = n + n1*i must be > 0, got "
                          f"n={soil['n']}, n1={n1}, i={slip}: n(i)={n_i}")
@@ -702,6 +706,10 @@ def steered(D, B, W, slip, soil, slip_angle=0.0, lateral_shear="independent", gr
         raise ValueError(f"slip must be in [-1, 1), got {slip}")
     r_s = shear_radius(0.5 * D, float(grouser_height), float(grouser_count), soil["phi"])
     tan_beta = math.tan(slip_angle)
+    if "n2" in soil:
+        # Slip sinkage, n(i, β_s) = n + n1·i + n2·(i² + sin²β_s): the lateral part shifts
+        # the exponent at zero slip, sinkage_exponent adds n1·i + n2·i².
+        soil = {**soil, "n": soil["n"] + soil["n2"] * math.sin(slip_angle) ** 2}
 
     def residual(theta_f):
         g = _steered_geometry(D, B, slip, soil, pressure, theta_f, theta_r)

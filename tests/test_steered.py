@@ -30,8 +30,11 @@ OUTPUTS = ("theta_f", "sinkage", "drawbar_pull", "bulldozing_resistance", "torqu
 LAWS = ("independent", "resultant")
 # The option sets tested: each lateral shear law, and the steered preset (`Options.steered()`).
 CASES = {"independent": dict(lateral_shear="independent"), "resultant": dict(lateral_shear="resultant"),
-         "steered": dict(lateral_shear="resultant", front_friction=True)}
+         "steered": dict(lateral_shear="resultant", front_friction=True),
+         "slip_sinkage": dict(lateral_shear="resultant", front_friction=True)}
 SOIL = dict(ref.SOIL_TABLE1)
+# The soil keys a case adds: slip sinkage, n(i, β_s) = n + n1·i + n2·(i² + sin²β_s).
+CASE_SOIL = {"slip_sinkage": dict(n1=0.15, n2=0.5)}
 BATCH, JACOBIAN_BATCH = 40, 8
 RANGES = dict(diameter=(0.15, 0.5), width=(0.05, 0.3), load=(10.0, 120.0), n=(0.8, 1.3), K=(0.003, 0.03),
               K_lateral=(0.003, 0.03), c=(0.0, 1000.0), phi=(np.deg2rad(20), np.deg2rad(40)))
@@ -39,7 +42,7 @@ RANGES = dict(diameter=(0.15, 0.5), width=(0.05, 0.3), load=(10.0, 120.0), n=(0.
 
 def _model(x, law):
     p = dict(zip(INPUTS, x))
-    soil = dw.Soil(**{**SOIL, **{k: p[k] for k in ("n", "K", "K_lateral", "c", "phi")}})
+    soil = dw.Soil(**{**SOIL, **CASE_SOIL.get(law, {}), **{k: p[k] for k in ("n", "K", "K_lateral", "c", "phi")}})
     wheel = dw.Wheel(p["diameter"], p["width"], p["grouser_height"], 18.0)
     out = dw.evaluate(wheel, soil, p["load"], p["slip"], 0.4, dw.Options(**CASES[law]),
                       slip_angle=p["slip_angle"], throw=False)
@@ -64,7 +67,7 @@ def model_batch(rows, law):
 
 def _reference(row, law):
     p = dict(zip(INPUTS, row))
-    soil = {**SOIL, **{k: float(p[k]) for k in ("n", "K", "K_lateral", "c", "phi")}}
+    soil = {**SOIL, **CASE_SOIL.get(law, {}), **{k: float(p[k]) for k in ("n", "K", "K_lateral", "c", "phi")}}
     out = ref.steered(p["diameter"], p["width"], p["load"], p["slip"], soil, slip_angle=p["slip_angle"],
                       grouser_height=p["grouser_height"], grouser_count=18.0, **CASES[law])
     return np.array([out[k] for k in OUTPUTS])
@@ -277,3 +280,38 @@ def test_cli_takes_skid_both_signs_and_the_law(capsys):
     assert got["lateral_force"] == float(want.rolling.lateral_force) < 0
     assert main(["evaluate", *point, "--slip", "0.3", "--slip-angle", "91"]) == 2
     assert "slip_angle_deg must be a finite number in (-90, 90] deg" in capsys.readouterr().err
+
+
+def test_slip_sinkage_under_either_law_and_its_gradient_in_n2():
+    """The slip-sinkage key n2 (docs/model.md, "Slip sinkage") under the reference lateral
+    law too, where only the exponent carries β_s: values against the reference to 1e-8 and
+    d/d n2 against its central differences to 1e-6, at a driven, a skidding and a locked
+    point; and a straight wheel sinks deeper at a large skid, a steered one with |β_s|."""
+    rows = [(0.3, 0.15, 49.0, 0.3, 0.4), (0.25, 0.12, 30.0, -0.5, -0.7), (0.4, 0.2, 80.0, -1.0, 1.3)]
+
+    def outputs(n2, row, law):
+        D, B, W, i, beta = row
+        soil = dw.Soil(**{**SOIL, "n1": 0.1, "n2": n2})
+        out = dw.evaluate(dw.Wheel(D, B), soil, W, i, 0.4, dw.Options(lateral_shear=law), slip_angle=beta)
+        return jnp.stack([out.outputs()[k] for k in OUTPUTS])
+
+    def reference(n2, row, law):
+        D, B, W, i, beta = row
+        out = ref.steered(D, B, W, i, {**SOIL, "n1": 0.1, "n2": n2}, slip_angle=beta, lateral_shear=law)
+        return np.array([out[k] for k in OUTPUTS])
+
+    for law in ("independent", "resultant"):
+        value = jax.jit(lambda n2, row, law=law: outputs(n2, row, law))
+        slope = jax.jit(jax.jacfwd(lambda n2, row, law=law: outputs(n2, row, law)))
+        for row in rows:
+            scale = np.array([1.0, row[0], row[2], row[2], row[2] * row[0], row[2], row[2] * row[0]])
+            want = reference(0.4, row, law)
+            assert np.all(np.abs(np.asarray(value(0.4, row)) - want) <= 1e-8 * np.maximum(np.abs(want), 1e-8 * scale))
+            h = 1e-4
+            want = (reference(0.4 + h, row, law) - reference(0.4 - h, row, law)) / (2 * h)
+            got = np.asarray(slope(0.4, row))
+            assert np.all(np.abs(got - want) <= 1e-6 * (np.abs(want) + scale)), (law, row, got, want)
+    sink = OUTPUTS.index("sinkage")
+    straight = [float(outputs(0.4, (0.3, 0.15, 49.0, i, 0.0), "independent")[sink]) for i in (0.0, -0.6, -1.0)]
+    steered = [float(outputs(0.4, (0.3, 0.15, 49.0, 0.1, b), "independent")[sink]) for b in (0.0, 0.4, -0.8, 1.4)]
+    assert np.all(np.diff(straight) > 0) and np.all(np.diff(np.abs(steered)) > 0)

@@ -98,13 +98,14 @@ def rim_nodes(theta_f, theta_m, theta_r, nodes: int):
     return theta, weight
 
 
-def rim_radial_stress(cos_front, theta_f, slip, wheel: Wheel, soil: Soil, options: Options):
+def rim_radial_stress(cos_front, theta_f, slip, wheel: Wheel, soil: Soil, options: Options, sinkage_angle=None):
     """Radial stress at the `rim_nodes` (front then rear) from the cosines of the front
-    nodes, which are the equivalent angles θe of both regions, Pa.
+    nodes, which are the equivalent angles θe of both regions, Pa; with the sinkage
+    exponent at the slip angle `sinkage_angle` (`_sinkage_angle`; None: at the slip alone).
 
     cos θf by the polynomial (`_elementary`): XLA evaluates a per-point factor inside the
     loop over the nodes, once a node, and its own float64 `cos` is a library call."""
-    half = options.pressure.stress(cos_front - cos(theta_f), wheel, soil, soil.sinkage_exponent(slip))
+    half = options.pressure.stress(cos_front - cos(theta_f), wheel, soil, soil.sinkage_exponent(slip, sinkage_angle))
     return jnp.concatenate([half, half])
 
 
@@ -154,7 +155,7 @@ def grouser_terms(wheel: Wheel, soil: Soil, options: Options):
 # lowered) once for each rule size; XLA inlines it, so the program is the same.
 @functools.partial(jax.jit, static_argnames="nodes")
 def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nodes: int | None = None,
-                  slip_angle=None):
+                  slip_angle=None, sinkage_angle=None):
     """The three rim integrals of the rolling wheel (Eqs. 8–10), for scalar inputs.
 
     - vertical: W = r·B ∫ (σ cos θ + τ sin θ) dθ, N
@@ -171,7 +172,8 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
     A skidding wheel (i < 0) shears with the displacement of `shear_displacements`, odd
     in j (`ShearLaw.signed_mobilised`). `slip_angle` β_s (rad) is given when the lateral
     shear law couples τ_x to the lateral displacement (`LateralShearLaw.couples`); τ is
-    then the law's τ_x.
+    then the law's τ_x. `sinkage_angle` β_s is given when the sinkage exponent depends on
+    it (`_sinkage_angle`).
 
     **Returns:** `(vertical, horizontal, torque)`.
     """
@@ -179,7 +181,7 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
     theta_m = max_stress_angle(theta_f, slip, soil)
     theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, nodes)
     sin, cos = sin_cos(theta)
-    sigma = rim_radial_stress(cos[:nodes], theta_f, slip, wheel, soil, options)
+    sigma = rim_radial_stress(cos[:nodes], theta_f, slip, wheel, soil, options, sinkage_angle)
     scale = skid_scale(slip)
     if wheel.grousered:
         # Each grouser term is added to the smooth rim's expression as a term that is
@@ -236,6 +238,11 @@ def _coupled(slip_angle, options: Options):
     return slip_angle if slip_angle is not None and options.lateral_shear.couples else None
 
 
+def _sinkage_angle(slip_angle, soil: Soil):
+    """`slip_angle` where the sinkage exponent depends on it (`n2` given), else None."""
+    return slip_angle if slip_angle is not None and soil.n2 is not None else None
+
+
 def lateral_integrals(theta_f, wheel: Wheel, soil: Soil, slip, slip_angle, options: Options):
     """Lateral force and aligning moment of a wheel travelling at slip angle β_s
     (Ishigami et al. 2007), for scalar inputs.
@@ -266,7 +273,8 @@ def lateral_integrals(theta_f, wheel: Wheel, soil: Soil, slip, slip_angle, optio
     theta_m = max_stress_angle(theta_f, slip, soil)
     theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, nodes)
     sin_theta, cos_theta = sin_cos(theta)
-    sigma = rim_radial_stress(cos_theta[:nodes], theta_f, slip, wheel, soil, options)
+    sigma = rim_radial_stress(cos_theta[:nodes], theta_f, slip, wheel, soil, options,
+                              _sinkage_angle(slip_angle, soil))
     tan_beta = jnp.tan(slip_angle)
     j_y = lateral_shear_displacement(theta, theta_f, slip, r, tan_beta)
     scale = skid_scale(slip)
@@ -322,13 +330,13 @@ def load_residual(theta_f, wheel: Wheel, soil: Soil, load, slip, options: Option
     return load_capacity(theta_f, wheel, soil, slip, options) - load
 
 
-def bekker_entry_angle(wheel: Wheel, soil: Soil, load, slip, options: Options = Options()):
+def bekker_entry_angle(wheel: Wheel, soil: Soil, load, slip, options: Options = Options(), sinkage_angle=None):
     """Entry angle from Bekker's closed-form rigid-wheel sinkage, rad.
 
     z = [3W / ((3 − n)·B·k·√D)]^(2/(2n+1)) with σ = k·z^n (k = k_eq / r^n, n at the
     slip), i.e. without shear stresses and the θm shift; the solve starts here.
     """
-    r, n = wheel.radius, soil.sinkage_exponent(slip)
+    r, n = wheel.radius, soil.sinkage_exponent(slip, sinkage_angle)
     k = options.pressure.modulus(wheel, soil, n) / r**n
     three_minus_n = jnp.maximum(3.0 - n, 0.1)
     z = (3.0 * load / (three_minus_n * wheel.width * k * jnp.sqrt(wheel.diameter))) ** (2.0 / (2.0 * n + 1.0))
@@ -342,7 +350,8 @@ def _load_balance(theta_f, params):
     differentiates. The lateral stresses do not enter the residual."""
     wheel, soil, load, slip, options, slip_angle = params
     vertical, horizontal, torque = rim_integrals(theta_f, wheel, soil, slip, options,
-                                                 slip_angle=_coupled(slip_angle, options))
+                                                 slip_angle=_coupled(slip_angle, options),
+                                                 sinkage_angle=_sinkage_angle(slip_angle, soil))
     lateral = () if slip_angle is None else lateral_integrals(theta_f, wheel, soil, slip, slip_angle, options)
     return vertical - load, (horizontal, torque, *lateral)
 
@@ -364,10 +373,11 @@ def _secant_solve(params):
     """
     wheel, soil, load, slip, options, slip_angle = params
 
-    coupled = _coupled(slip_angle, options)
+    coupled, sinkage_angle = _coupled(slip_angle, options), _sinkage_angle(slip_angle, soil)
 
     def evaluate(x, nodes=None):
-        vertical, horizontal, torque = rim_integrals(jnp.exp(x), wheel, soil, slip, options, nodes, coupled)
+        vertical, horizontal, torque = rim_integrals(jnp.exp(x), wheel, soil, slip, options, nodes, coupled,
+                                                     sinkage_angle)
         return jnp.log(vertical) - jnp.log(load), jnp.stack([horizontal, torque])
 
     def step(x, g, dg, lo, hi):
@@ -385,8 +395,8 @@ def _secant_solve(params):
         slope = (g - g_old) / (x - x_old)
         return jnp.where(jnp.isfinite(slope) & (slope > 0), slope, fallback)
 
-    power_law_slope = 2.0 * soil.sinkage_exponent(slip) + 1.0
-    x = jnp.clip(jnp.log(bekker_entry_angle(wheel, soil, load, slip, options)), _LOG_MIN, _LOG_AXLE)
+    power_law_slope = 2.0 * soil.sinkage_exponent(slip, sinkage_angle) + 1.0
+    x = jnp.clip(jnp.log(bekker_entry_angle(wheel, soil, load, slip, options, sinkage_angle)), _LOG_MIN, _LOG_AXLE)
     lo, hi = jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE)
     g, _ = evaluate(x, _COARSE_NODES)
     lo, hi = bracket(x, g, lo, hi)

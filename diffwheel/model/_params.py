@@ -194,6 +194,9 @@ class Soil(eqx.Module):
       read by the `Reece` pressure law only.
     - `K_r`: the residual shear stress over the maximum, in (0, 1] (–; None, the default:
       left out), read by the `WongHump` shear law only (Wong 1983).
+    - `n2`: slip-magnitude coefficient of the sinkage exponent,
+      n(i, β_s) = n + n1·i + n2·(i² + sin²β_s) (–, ≥ 0; None, the default, leaves it out):
+      the sinkage of a skidding or side-slipping wheel (docs/model.md, "Slip sinkage").
     """
 
     n: jax.Array = _f("n", "1", "n", "sinkage exponent (at zero slip)", 0.1, 2.5)
@@ -214,6 +217,8 @@ class Soil(eqx.Module):
                                default=0.0)
     K_r: jax.Array | None = _f("K_r", "1", "K_r", "residual over maximum shear stress (Wong's hump)", 0, 1, "(]",
                                optional=True, default=None)
+    n2: jax.Array | None = _f("n2", "1", "n2", "slip-magnitude coefficient of the sinkage exponent, "
+                              "n + n1·i + n2·(i² + sin²β_s)", 0, 3, optional=True, default=None)
 
     def __check_init__(self):
         _check_fields(self)
@@ -234,12 +239,18 @@ class Soil(eqx.Module):
         phi_deg = _float64(phi_deg)
         return cls(phi=jnp.deg2rad(phi_deg) if isinstance(phi_deg, jax.Array) else np.deg2rad(phi_deg), **kwargs)
 
-    def sinkage_exponent(self, slip):
-        """n(i) = n + n1·i, the sinkage exponent at slip i (Ding et al. 2011), used by every
-        pressure law wherever the wheel runs at that slip; n where `n1` is left out (None),
-        so that the programs of a soil without slip-sinkage carry no slip in the exponent
-        (its derivative costs every rim node a term in the reverse pass)."""
-        return self.n if self.n1 is None else self.n + self.n1 * slip
+    def sinkage_exponent(self, slip, slip_angle=None):
+        """n(i, β_s) = n + n1·i + n2·(i² + sin²β_s), the sinkage exponent at slip i and slip
+        angle β_s (rad; None: a straight wheel), used by every pressure law wherever the
+        wheel runs at that state: Ding et al.'s (2011) n + n1·i, and the slip magnitude's
+        term of `n2` (docs/model.md, "Slip sinkage"). A key left out (None) leaves its term
+        out of the program, so that a soil without slip sinkage carries no slip in the
+        exponent (its derivative costs every rim node a term in the reverse pass)."""
+        n = self.n if self.n1 is None else self.n + self.n1 * slip
+        if self.n2 is None:
+            return n
+        magnitude = slip * slip if slip_angle is None else slip * slip + jnp.sin(slip_angle) ** 2
+        return n + self.n2 * magnitude
 
 
 # Grousers of flight and prototype wheels are 5–20 mm high (MER, Yutu, Pragyan, Rashid),
