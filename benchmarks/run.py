@@ -198,28 +198,34 @@ def steered_points(count: int, seed: int = 3) -> dict:
     return points
 
 
-def steered_gradient_ratio(count: int, law: str) -> dict:
-    """`gradient_ratio` at `steered_points` with the lateral shear law `law`."""
-    soil, options = dw.build_inputs({"lateral_shear": law})
+def steered_gradient_ratio(count: int, settings: dict) -> dict:
+    """`gradient_ratio` at `steered_points` with the laws and soil keys `settings` (`--set`)."""
+    soil, options = dw.build_inputs(settings)
     return gradient_ratio(count, soil, options, points=steered_points(count, seed=1))
 
 
+# The steered section's variants, by `--set` keys: the reference laws ("today"), the
+# resultant lateral shear law ("steered"), and that law with slip sinkage (`n2`).
+STEERED_VARIANTS = (("today", {"lateral_shear": "independent"}), ("steered", {"lateral_shear": "resultant"}),
+                    ("slip_sinkage", {"lateral_shear": "resultant", "n2": 0.4}))
+
+
 def steered_ab(count: int = 1 << 16, gradient_count: int = 8192) -> dict:
-    """The resultant lateral shear law (`lateral_shear = "resultant"`) against the reference
-    laws (`Options()`, stored as "today"), in one run on the same points (`steered_points`): points/s of the full model (χ) at a
+    """The resultant lateral shear law (`lateral_shear = "resultant"`, with and without slip
+    sinkage, `STEERED_VARIANTS`) against the reference laws (`Options()`, stored as
+    "today"), in one run on the same points (`steered_points`): points/s of the full model (χ) at a
     slip angle, on every core, and the cost of d χ / d (every input) over one forward
     pass in a child process pinned to one core (as `gradient_ratio_on_one_core`)."""
-    soil, _ = dw.build_inputs({})
     points = steered_points(count)
     out = {"points": count, "slip_range": [-0.6, 0.6], "slip_angle_range_deg": [-30.0, 30.0]}
-    for name, law in (("today", "independent"), ("steered", "resultant")):
-        options = dw.build_inputs({"lateral_shear": law})[1]
+    for name, settings in STEERED_VARIANTS:
+        soil, options = dw.build_inputs(settings)
         code = (f"import json, os, sys; os.sched_setaffinity(0, {{{max(os.sched_getaffinity(0))}}}); "
                 f"sys.path.insert(0, {str(HERE)!r}); import run; "
-                f"print(json.dumps(run.steered_gradient_ratio({gradient_count}, {law!r})))")
+                f"print(json.dumps(run.steered_gradient_ratio({gradient_count}, {settings!r})))")
         env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=1")
         child = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-        out[name] = {"lateral_shear": law,
+        out[name] = {"settings": settings, "lateral_shear": settings["lateral_shear"],
                      "full_chi_points_per_second": throughput(_batch.evaluate_chunk, points, soil, options),
                      "gradient": {**json.loads(child.stdout.splitlines()[-1]), "pinned_to_one_core": True}}
     out["steered_over_today"] = out["steered"]["full_chi_points_per_second"] / out["today"]["full_chi_points_per_second"]
@@ -501,8 +507,11 @@ def startup_seconds(repeats: int = 3) -> dict:
 _ALONE = {
     "fit": (fit_seconds, {"fit_speedup_over_scipy": lambda s: s["speedup_over_scipy"],
                           "cross_validation_over_one_fit": lambda s: s["cross_validation"]["ratio"]}),
-    "steered": (steered_ab, {"steered_points_per_second": lambda s: s["steered"]["full_chi_points_per_second"],
-                             "steered_gradient_over_forward": lambda s: s["steered"]["gradient"]["gradient_over_forward"]}),
+    # The new laws' targets hold for each of them: the slower variant is the one judged.
+    "steered": (steered_ab, {"steered_points_per_second": lambda s: min(
+                                 s[v]["full_chi_points_per_second"] for v in ("steered", "slip_sinkage")),
+                             "steered_gradient_over_forward": lambda s: max(
+                                 s[v]["gradient"]["gradient_over_forward"] for v in ("steered", "slip_sinkage"))}),
     "startup": (startup_seconds, {"evaluate_warm_over_scipy": lambda s: s["ratios"]["evaluate_warm"],
                                   "evaluate_cold_over_scipy": lambda s: s["ratios"]["evaluate_cold"],
                                   "optimise_warm_over_scipy": lambda s: s["ratios"]["optimise_warm"],
