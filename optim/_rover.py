@@ -22,7 +22,9 @@ import numpy as np
 
 import diffwheel as dw
 from diffwheel import Options, ParameterError, Soil, Wheel
+from diffwheel.model._contact import _LOG_AXLE, _LOG_MIN, rim_integrals
 from diffwheel.model._registry import quantities, quantity
+from diffwheel.model._rolling import bulldozing_resistance
 
 # Named gravities of the rover file, m/s².
 GRAVITIES = {"moon": 1.62, "mars": 3.71, "earth": 9.81}
@@ -143,8 +145,8 @@ def point_turn_moment(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Opt
     return dw.evaluate(wheel, soil, rover.load(0.0), slip, yaw, options, throw=False).steering.total
 
 
-# Newton steps of the climbable-slope root: from the level-ground traction ratio's
-# arctangent the margin's root is found to ~1e-12 rad in four or five.
+# Newton steps of the climbable slope and its entry angle together: from the level-ground
+# contact and traction ratio the pair is found to ~1e-13 in four or five.
 _SLOPE_STEPS = 6
 
 
@@ -152,9 +154,15 @@ def max_slope(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Options = O
     """The steepest slope the rover climbs at slip `slip`: the root α* of
     P_D(W(α), i) − m g sin α / N, rad, differentiable (implicit-function theorem).
 
-    Found by Newton's method safeguarded to [0, MAX_SLOPE_DEG] from α0 = atan(P_D/W) on
-    level ground; a wheel that cannot drive on level ground gets 0, one that climbs past
-    MAX_SLOPE_DEG gets that bound (the derivatives are then those of the bound: 0).
+    The root and its entry angle θf are found together, by Newton's method on the load
+    balance and the margin, (ln W(θf) − ln W(α), (P_D(θf) − m g sin α / N)/(m g/N)), in
+    (ln θf, α) safeguarded to the model's range and [0, MAX_SLOPE_DEG]: each step one
+    evaluation of the rim integrals and their slope in θf, where a Newton step on α alone
+    solves the load balance anew at every trial slope. It starts from the level-ground
+    contact, α0 = atan(P_D/W), θf scaled to the load at α0 by Bekker's power law W ∝
+    θf^(2n+1). A wheel that cannot drive on level ground gets 0, one that climbs past
+    MAX_SLOPE_DEG gets that bound (the derivatives are then those of the bound: 0). The
+    derivatives are those of the margin's root in α (its own load balance solved there).
 
     **Arguments:** as `mission_metrics`; `slip` is the slip the climb is made at (the
     `design` command uses the slip box's upper end: the drawbar pull of the model grows
@@ -164,24 +172,50 @@ def max_slope(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Options = O
     """
     top = math.radians(MAX_SLOPE_DEG)
 
+    def performance(alpha, params):
+        rover, wheel, soil, slip, options = params
+        return dw.rolling_performance(wheel, soil, rover.load(alpha), slip, options, throw=False)
+
     # Every input is a parameter of the root, none closed over: under jit and vmap they are
     # tracers, which a custom derivative rule must receive as arguments.
     def system(alpha, params):
-        rover, wheel, soil, slip, options = params
-        pull = dw.rolling_performance(wheel, soil, rover.load(alpha), slip, options, throw=False).drawbar_pull
-        return pull - rover.downhill_force(alpha), ()
+        rover = params[0]
+        return performance(alpha, params).drawbar_pull - rover.downhill_force(alpha), ()
 
     def solve(params):
-        rover_ = params[0]
-        flat = system(jnp.zeros(()), params)[0]
-        alpha0 = jnp.clip(jnp.arctan(jnp.maximum(flat, 0.0) / rover_.weight_per_wheel), 0.0, top)
+        rover_, wheel_, soil_, slip_, options_ = params
+        weight = rover_.weight_per_wheel
+        flat = performance(jnp.zeros(()), params)
+        alpha0 = jnp.clip(jnp.arctan(jnp.maximum(flat.drawbar_pull, 0.0) / weight), 0.0, top)
+        power = 2.0 * soil_.sinkage_exponent(slip_) + 1.0
+        x0 = jnp.clip(jnp.log(flat.contact.theta_f) + jnp.log(jnp.cos(alpha0)) / power, _LOG_MIN, _LOG_AXLE)
 
-        def step(_, alpha):
-            value, slope_ = jax.jvp(lambda a: system(a, params)[0], (alpha,), (jnp.ones_like(alpha),))
-            return jnp.clip(alpha - value / jnp.where(slope_ < 0, slope_, -1e-12), 0.0, top)
+        def residuals(x):
+            theta_f = jnp.exp(x)
+            vertical, horizontal, _ = rim_integrals(theta_f, wheel_, soil_, slip_, options_)
+            pull = horizontal
+            if options_.bulldozing:
+                pull = pull - bulldozing_resistance(wheel_.radius * (1.0 - jnp.cos(theta_f)), wheel_, soil_)
+            return jnp.stack([jnp.log(vertical), pull / weight])
 
-        alpha = jax.lax.fori_loop(0, _SLOPE_STEPS, step, alpha0)
-        return alpha, (), system(alpha, params)[0]
+        def step(_, state):
+            x, alpha = state
+            r, dr = jax.jvp(residuals, (x,), (jnp.ones_like(x),))
+            f1 = r[0] - jnp.log(rover_.load(alpha))
+            f2 = r[1] - jnp.sin(alpha)
+            # ∂/∂α of ln W(α) and of the scaled downhill force: −tan α and cos α.
+            a11, a12, a21, a22 = dr[0], jnp.tan(alpha), dr[1], -jnp.cos(alpha)
+            det = a11 * a22 - a12 * a21
+            ok = jnp.isfinite(det) & (jnp.abs(det) > 1e-300)
+            det = jnp.where(ok, det, 1.0)
+            dx = jnp.where(ok, (a22 * f1 - a12 * f2) / det, 0.0)
+            da = jnp.where(ok, (a11 * f2 - a21 * f1) / det, 0.0)
+            return jnp.clip(x - dx, _LOG_MIN, _LOG_AXLE), jnp.clip(alpha - da, 0.0, top)
+
+        _, alpha = jax.lax.fori_loop(0, _SLOPE_STEPS, step, (x0, alpha0))
+        # Level ground undriveable: 0, as the margin is negative on every slope.
+        alpha = jnp.where(flat.drawbar_pull > 0.0, alpha, 0.0)
+        return alpha, (), jnp.zeros(())
 
     root = dw.implicit_root(solve, system)
     alpha, _, _ = root((rover, wheel, soil, jnp.asarray(slip, jnp.float64), options))
