@@ -344,25 +344,47 @@ def mission_goals(problem: MissionProblem, x):
     return jax.vmap(lambda row: problem.goal(row, problem.performance(row)))(x)
 
 
-@jit
-def _nominal_metrics(rover: Rover, wheel: Wheel, soil: Soil, slip, slip_top, options: Options, yaw):
+def _metrics_at(rover: Rover, wheel: Wheel, soil: Soil, slip, slip_top, options: Options, yaw):
     metrics = mission_metrics(rover, wheel, soil, slip, options)
     return (metrics, max_slope(rover, wheel, soil, slip_top, options),
             point_turn_moment(rover, wheel, soil, slip, options, yaw))
+
+
+_nominal_metrics = jit(_metrics_at)
 
 
 def design_metrics(spec: RoverSpec, problem: MissionProblem, d: dict) -> dict:
     """The mission metrics of design `d` on the nominal soil (JSON floats, the steepest
     required slope's values for the per-slope ones)."""
     x = jnp.array([d[v] for v in problem.variables])
-    metrics, slope, moment = _nominal_metrics(spec.rover, problem.wheel(x), spec.soil, x[2], problem.upper[2],
-                                              spec.options, problem.yaw)
-    k = int(np.argmax(np.asarray(metrics.energy_per_metre)))
+    out = _nominal_metrics(spec.rover, problem.wheel(x), spec.soil, x[2], problem.upper[2], spec.options, problem.yaw)
+    return _metrics_row(jax.tree.map(np.asarray, out))
+
+
+def designs_metrics(spec: RoverSpec, problem: MissionProblem, designs: list, width: int | None = None) -> list:
+    """`design_metrics` of several designs of `problem`'s variables in one vmapped call
+    (padded with copies of the last design to `width`, so that lists of different lengths
+    run one compiled program)."""
+    x = np.array([[d[v] for v in problem.variables] for d in designs], np.float64)
+    x = np.concatenate([x, np.repeat(x[-1:], max(0, (width or len(x)) - len(x)), axis=0)])
+    out = jax.tree.map(np.asarray, _many_nominal_metrics(spec.rover, problem, spec.soil, jnp.asarray(x), spec.options))
+    return [_metrics_row(jax.tree.map(lambda a, k=k: a[k], out)) for k in range(len(designs))]
+
+
+@jit
+def _many_nominal_metrics(rover: Rover, problem: MissionProblem, soil: Soil, x, options: Options):
+    return jax.vmap(lambda row: _metrics_at(rover, problem.wheel(row), soil, row[2], problem.upper[2], options,
+                                                 problem.yaw))(x)
+
+
+def _metrics_row(out) -> dict:
+    metrics, slope, moment = out
+    k = int(np.argmax(metrics.energy_per_metre))
     return {"energy_per_metre": float(metrics.energy_per_metre[k]),
-            "drawbar_pull_margin": float(np.min(np.asarray(metrics.drawbar_pull_margin))),
+            "drawbar_pull_margin": float(np.min(metrics.drawbar_pull_margin)),
             "max_slope_deg": float(np.degrees(slope)),
-            "wheel_mass": float(metrics.wheel_mass), "torque": float(np.max(np.asarray(metrics.torque))),
-            "sinkage_entry_angle_deg": float(np.degrees(np.max(np.asarray(metrics.theta_f)))),
+            "wheel_mass": float(metrics.wheel_mass), "torque": float(np.max(metrics.torque)),
+            "sinkage_entry_angle_deg": float(np.degrees(np.max(metrics.theta_f))),
             "point_turn_moment": float(moment)}
 
 

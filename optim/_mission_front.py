@@ -3,6 +3,7 @@ of a mission design."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,15 @@ import numpy as np
 from diffwheel import ParameterError
 from diffwheel.model._registry import MISSION_CONFIDENCE
 
-from ._mission import MissionProblem, design, design_metrics, design_together, distribution, sample_metrics
+from ._mission import (
+    MissionProblem,
+    design,
+    design_metrics,
+    design_together,
+    designs_metrics,
+    distribution,
+    sample_metrics,
+)
 from ._rover import RoverSpec, soil_samples
 
 # Soil samples the report's distributions are drawn from, independent of the design's.
@@ -71,9 +80,10 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
         return MissionProblem(spec, "weighted", samples=samples, confidence=confidence, weights=w, scales=scales,
                               max_wheel_mass=max_wheel_mass, epsilon=True)
 
-    def row(w, max_wheel_mass, p, result):
+    def row(w, max_wheel_mass, p, result, metrics=None):
+        metrics = design_metrics(spec, p, result.design) if metrics is None else metrics
         out = {"weights": [float(v) for v in w], "max_wheel_mass": max_wheel_mass, **result.design,
-               **design_metrics(spec, p, result.design), "status": result.status,
+               **metrics, "status": result.status,
                "converged": result.converged, "evaluations": result.evaluations}
         if progress is not None:
             limit = "" if max_wheel_mass is None else f", wheel mass <= {max_wheel_mass:.4g} kg"
@@ -89,20 +99,17 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
         width = max(len(weights), mass_levels)
         problems = [problem(w) for w in weights]
         results = design_together(problems, starts=starts, width=width, **solver)
-        front = [row(w, None, p, r) for w, p, r in zip(weights, problems, results)]
+        # The designs' metrics in one call a program, not one call a design.
+        metrics = designs_metrics(spec, base, [r.design for r in results], width)
+        front = [row(w, None, p, r, m) for w, p, r, m in zip(weights, problems, results, metrics)]
         found = [(f, r) for f, r in zip(front, results) if r.status != "infeasible"]
         if mass_levels and found:
             levels = levels_of([f["wheel_mass"] for f, _ in found])
             eps = [problem((1.0, 0.0, 0.0), float(level)) for level in levels]
-            # From the heaviest weighted-sum design that meets the limit (the limit binds
-            # there or not at all), else the lightest.
-            def nearest(level):
-                under = [(f, r) for f, r in found if f["wheel_mass"] <= level]
-                pool = under or [min(found, key=lambda pair: pair[0]["wheel_mass"])]
-                return max(pool, key=lambda pair: pair[0]["wheel_mass"])[1]
-            warm_starts = [nearest(level) for level in levels]
+            warm_starts = [_epsilon_start(found, level, scales[0], eps[0].variables) for level in levels]
             results = design_together(eps, starts=starts, width=width, warm=warm_starts, **solver)
-            front += [row((1.0, 0.0, 0.0), float(level), p, r) for level, p, r in zip(levels, eps, results)]
+            metrics = designs_metrics(spec, base, [r.design for r in results], width)
+            front += [row((1.0, 0.0, 0.0), float(level), p, r, m) for level, p, r, m in zip(levels, eps, results, metrics)]
         return front
     front, previous = [], None
 
@@ -122,6 +129,35 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
         for level in levels_of([f["wheel_mass"] for f, _ in found]):
             solve((1.0, 0.0, 0.0), float(level))
     return front
+
+
+def _epsilon_start(found: list, level: float, energy_scale: float, variables: tuple):
+    """The warm start of the ε-constraint problem "min E, wheel mass <= `level`" from the
+    weighted-sum designs `found` ((row, MissionDesign) pairs).
+
+    The energy-minimising design among those within the limit is the answer when the
+    limit does not bind; when it binds, the answer lies on the mass–energy trade between
+    the two designs that bracket the limit in mass, the lighter of them the least-energy
+    design under the limit, so that the start is their interpolation to the limit's mass
+    (in the design variables), and the limit's multiplier the secant slope of that trade,
+    −dE/dm · m_lim / E₀ (the merit's unit, E/E₀ a unit g of the scaled limit m/m_lim − 1).
+    The other multipliers are the lighter design's."""
+    under = [(f, r) for f, r in found if f["wheel_mass"] <= level]
+    over = [(f, r) for f, r in found if f["wheel_mass"] > level]
+    if not under:
+        f, r = min(found, key=lambda pair: pair[0]["wheel_mass"])
+        return r
+    f_lo, r_lo = min(under, key=lambda pair: pair[0]["energy_per_metre"])
+    cheaper = [(f, r) for f, r in over if f["energy_per_metre"] < f_lo["energy_per_metre"]]
+    if not cheaper:
+        return r_lo   # the limit does not bind
+    f_hi, r_hi = min(cheaper, key=lambda pair: pair[0]["wheel_mass"])
+    t = (level - f_lo["wheel_mass"]) / (f_hi["wheel_mass"] - f_lo["wheel_mass"])
+    design = {v: (1.0 - t) * r_lo.design[v] + t * r_hi.design[v] for v in variables}
+    slope = (f_hi["energy_per_metre"] - f_lo["energy_per_metre"]) / (f_hi["wheel_mass"] - f_lo["wheel_mass"])
+    multipliers = np.array(r_lo.multipliers, np.float64)
+    multipliers[-1] = max(-slope * level / energy_scale, 0.0)
+    return dataclasses.replace(r_lo, design={**r_lo.design, **design}, multipliers=multipliers)
 
 
 def energy_slope_map(spec: RoverSpec, problem: MissionProblem, d: dict, points: int = 25):
