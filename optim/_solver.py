@@ -64,9 +64,12 @@ INNER_TOLERANCE = 1e-9
 # The first update's inner tolerance; each update's is a tenth of the last.
 _FIRST_INNER_TOLERANCE = 1e-3
 _BOUND_TOLERANCE = 1e-7
-# Line-search trials (backtracking from the full step, each by 2–10×). A Newton direction
-# whose search fails has met the merit's rounding noise: that ends the inner solve.
-_TRIALS = 10
+# Line-search trials (backtracking from the full step, each by 2–10×, so that the last
+# is at most 1/32 of it). A Newton direction of a Hessian floored to be positive definite
+# whose search fails that far has met the merit's rounding noise (or a kink of the
+# penalty that the next multiplier update moves): that ends the inner solve, rather than
+# more trials that every start of a vmapped batch waits for.
+_TRIALS = 5
 # Of the Hessian's forward differences, in u.
 _HESSIAN_STEP = 1e-6
 _ARMIJO = 1e-4
