@@ -6,8 +6,8 @@ The problem is `examples/lunar_rover.toml` on its nominal soil (D, B, slip, grou
 every required slope climbed, the torque limit and the entry angle): minimise the energy per
 metre and the wheel mass, maximise the climbable slope. The gradient front is
 `optim.mission_front` (weighted sums over a simplex grid, then an ε-constraint sweep of
-wheel-mass limits; augmented-Lagrangian L-BFGS, one start a problem, each warm-started from
-the previous); NSGA-II is pymoo's (a benchmark-only dependency: `pip install
+wheel-mass limits; augmented-Lagrangian projected Newton, one start a problem, each
+ε-constraint warm-started between the weighted-sum designs that bracket its limit); NSGA-II is pymoo's (a benchmark-only dependency: `pip install
 diffwheel[bench]`), with the constraints as pymoo inequality constraints, its population
 evaluated by the same vmapped JAX metrics. Each side is scored on its final set (the
 gradient front's feasible designs; NSGA-II's feasible final population) by pymoo's

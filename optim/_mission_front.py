@@ -60,8 +60,8 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     - `samples`, `confidence`: as `MissionProblem`; `starts`, `solver`: as `design`.
     - `together`: solve the weighted sums together in one vmapped program, then the
       ε-constraints together in the same program (`design_together`), each ε-constraint's
-      first start at the weighted-sum design of the nearest mass below its limit, with its
-      multipliers. Else one problem after another, each from the previous one's design and
+      first start between the weighted-sum designs that bracket its limit in mass
+      (`_epsilon_start`). Else one problem after another, each from the previous one's design and
       multipliers when `warm` (the front is continuous in the weights and limits).
     - `mass_levels`: how many ε-constraint designs (0: the weighted sums only).
 
