@@ -146,7 +146,8 @@ def point_turn_moment(rover: Rover, wheel: Wheel, soil: Soil, slip, options: Opt
 
 
 # Newton steps of the climbable slope and its entry angle together: from the level-ground
-# contact and traction ratio the pair is found to ~1e-13 in four or five.
+# contact and traction ratio four reach rounding over the example rover's box; two more
+# are a margin for starts farther from the root.
 _SLOPE_STEPS = 6
 
 
