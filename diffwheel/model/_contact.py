@@ -64,6 +64,8 @@ _STATUS_MESSAGES = {
 _AXLE = 0.5 * np.pi            # θf at which the wheel has sunk to its axle
 _LOG_AXLE = float(np.log(_AXLE))
 _LOG_MIN = float(np.log(1e-6))
+# (ln θf) bounds of the solve, for the layers above that solve θf jointly with another unknown.
+LOG_ENTRY_ANGLE_BOUNDS = (_LOG_MIN, _LOG_AXLE)
 # On |ln W(θf) − ln W| before the last step: that step is taken without another
 # evaluation (the other integrals follow it to first order), and leaves an error of
 # order tolerance^1.6, below 1e-12.
