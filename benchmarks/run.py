@@ -204,7 +204,7 @@ def steered_gradient_ratio(count: int, settings: dict) -> dict:
     return gradient_ratio(count, soil, options, points=steered_points(count, seed=1))
 
 
-# The steered section's variants, by `--set` keys: the reference laws ("today"), the
+# The steered section's variants, by `--set` keys: the reference laws (results key "today"), the
 # resultant lateral shear law ("steered"), and that law with slip sinkage (`n2`).
 STEERED_VARIANTS = (("today", {"lateral_shear": "independent"}), ("steered", {"lateral_shear": "resultant"}),
                     ("slip_sinkage", {"lateral_shear": "resultant", "n2": 0.4}))
@@ -212,8 +212,8 @@ STEERED_VARIANTS = (("today", {"lateral_shear": "independent"}), ("steered", {"l
 
 def steered_ab(count: int = 1 << 16, gradient_count: int = 8192) -> dict:
     """The resultant lateral shear law (`lateral_shear = "resultant"`, with and without slip
-    sinkage, `STEERED_VARIANTS`) against the reference laws (`Options()`, stored as
-    "today"), in one run on the same points (`steered_points`): points/s of the full model (χ) at a
+    sinkage, `STEERED_VARIANTS`) against the reference laws (`Options()`,
+    under the results key "today"), in one run on the same points (`steered_points`): points/s of the full model (χ) at a
     slip angle, on every core, and the cost of d χ / d (every input) over one forward
     pass in a child process pinned to one core (as `gradient_ratio_on_one_core`)."""
     points = steered_points(count)
