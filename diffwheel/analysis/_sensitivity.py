@@ -36,12 +36,8 @@ LATERAL_OUTPUTS = ("lateral_force", "aligning_moment")
 _INPUT_QUANTITIES = {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES, **{k: SOIL_QUANTITIES[k] for k in NUMERIC_SOIL_KEYS}}
 _POINT_KEYS = tuple(k for k in {**WHEEL_QUANTITIES, **OPERATING_QUANTITIES})
 _OPTIONAL_POINT_KEYS = tuple(k for k in _POINT_KEYS if _INPUT_QUANTITIES[k].optional)
-# Soil keys a soil may leave out with no value that stands for them (K_r: 0 is outside its
-# range), and the slip-magnitude term of slip sinkage (n2, whose law a soil opts into;
-# n1's row at 0 stays, as the tables have always carried it): in a table only where the
-# soil gives them.
-_SOIL_KEYS_IF_GIVEN = tuple(k for k in NUMERIC_SOIL_KEYS
-                            if SOIL_QUANTITIES[k].optional and (not SOIL_QUANTITIES[k].bound.contains(0.0) or k == "n2"))
+# Soil keys in a table only where the soil gives them (the registry's `if_given`).
+_SOIL_KEYS_IF_GIVEN = tuple(k for k in NUMERIC_SOIL_KEYS if SOIL_QUANTITIES[k].if_given)
 SENSITIVITY_INPUTS = tuple(k for k in _INPUT_QUANTITIES if k not in _OPTIONAL_POINT_KEYS + _SOIL_KEYS_IF_GIVEN)
 
 

@@ -215,9 +215,10 @@ class Soil(eqx.Module):
     kphi_prime: jax.Array = _f("kphi_prime", "1", "k′φ", "Reece's dimensionless frictional modulus", 0, None, "[)",
                                default=0.0)
     K_r: jax.Array | None = _f("K_r", "1", "K_r", "residual over maximum shear stress (Wong's hump)", 0, 1, "(]",
-                               optional=True, default=None)
+                               optional=True, default=None, q={"if_given": True})
     n2: jax.Array | None = _f("n2", "1", "n2", "slip-magnitude coefficient of the sinkage exponent, "
-                              "n + n1·i + n2·(i² + sin²β_s)", 0, 3, optional=True, default=None)
+                              "n + n1·i + n2·(i² + sin²β_s)", 0, 3, optional=True, default=None,
+                              q={"if_given": True})
 
     def __check_init__(self):
         _check_fields(self)

@@ -62,6 +62,9 @@ class Quantity:
       or str (a law's name).
     - `optional`: an input a point may leave out (None), whose terms the model then
       leaves out (the grousers, the slip angle).
+    - `if_given`: an optional soil key in a sensitivity table only where the soil gives
+      it: no value stands for it left out (K_r: 0 is outside its range), or its law is
+      one a soil opts into (n2).
     """
 
     key: str
@@ -74,6 +77,7 @@ class Quantity:
     kind: type = float
     choices: tuple = ()
     optional: bool = False
+    if_given: bool = False
 
     @property
     def name(self) -> str:
