@@ -20,8 +20,9 @@ counted inside the compiled loop (`MissionDesign.evaluations`: each start's firs
 Hessian's differences, every line-search trial, one per multiplier update), summed over the
 problems, each weighted by the measured cost of a value and gradient against a value alone
 (both vmapped over a batch of the front's width, in this run). The front's problems are
-solved together (`mission_front(together=True)`: the weighted sums in one vmapped program,
-then the ε-constraints in the same program). NSGA-II runs with several seeds (`--seeds`);
+solved together (`mission_front(together=True)`: the weighted sums in one vmapped program a
+group, the groups in threads of their own, one a core; then the ε-constraints likewise; the
+inner solve's Hessian by differences at its first step, then damped BFGS). NSGA-II runs with several seeds (`--seeds`);
 the gradient front's hypervolume is compared with the best of them, its wall time with the
 fastest run (the cases least favourable to the gradients). The section
 `rover_pareto` of the results file (benchmarks/results.json) is replaced.
@@ -34,6 +35,7 @@ import dataclasses
 import json
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import jax
@@ -54,6 +56,11 @@ def main(argv=None) -> int:
     parser.add_argument("--inner", type=int, default=10, help="L-BFGS iterations per update (default 10)")
     parser.add_argument("--mass-levels", type=int, default=22, help="ε-constraint designs (default 22)")
     parser.add_argument("--seeds", type=int, default=3, help="NSGA-II seeds (default 3; the best is compared)")
+    parser.add_argument("--hessian", default=None, choices=("differences", "quasi-newton"),
+                        help="the inner solve's Hessian (default: mission_front's)")
+    parser.add_argument("--groups", type=int, default=None, help="threads the front's problems are split over "
+                        "(default: mission_front's, one a core)")
+    parser.add_argument("--no-nsga", action="store_true", help="the gradient front alone (no ratios)")
     args = parser.parse_args(argv)
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from pymoo.core.problem import Problem
@@ -62,6 +69,7 @@ def main(argv=None) -> int:
 
     from diffwheel import optim
     from diffwheel.optim import _mission as mission
+    from diffwheel.optim._mission_front import default_groups
 
     spec = optim.load_rover(ROOT / "examples" / "lunar_rover.toml")
     spec = dataclasses.replace(spec, soil_keys=(), soil_covariance=None)
@@ -79,16 +87,21 @@ def main(argv=None) -> int:
         return jax.vmap(one)(x)
 
     weights = optim.weight_grid(args.points)
+    chosen = {k: v for k, v in (("hessian", args.hessian), ("groups", args.groups)) if v is not None}
     width = max(len(weights), args.mass_levels)
     optim.mission_front(spec, weights, starts=args.starts, max_outer=1, inner_steps=args.inner,
-                        mass_levels=args.mass_levels)   # compile
+                        mass_levels=args.mass_levels, **chosen)   # compile
     t = time.perf_counter()
     front = optim.mission_front(spec, weights, starts=args.starts, max_outer=args.outer, inner_steps=args.inner,
-                                mass_levels=args.mass_levels)
+                                mass_levels=args.mass_levels, **chosen)
     gradient_seconds = time.perf_counter() - t
     gradient_evaluations = 1 + sum(p["evaluations"] for p in front)   # 1: the scales at the box centre
     grad_points = np.array([[p["energy_per_metre"], p["wheel_mass"], -np.radians(p["max_slope_deg"])]
                             for p in front if p["status"] != "infeasible"])
+    if args.no_nsga:
+        print(json.dumps({"seconds": gradient_seconds, "evaluations": gradient_evaluations,
+                          "statuses": [p["status"] for p in front].count("converged"), "points": len(grad_points)}))
+        return 0
 
     # The cost of a value and gradient of the solver's (objective, constraints) against a
     # value alone, at the front's batch width: the gradient is one vector–Jacobian product.
@@ -119,11 +132,21 @@ def main(argv=None) -> int:
             super().__init__(n_var=len(lower), n_obj=3, n_ieq_constr=len(base.constraint_names()), xl=lower, xu=upper)
 
         def _evaluate(self, x, out, *args, **kwargs):
-            f, g = batch(jnp.asarray(x))
-            out["F"], out["G"] = np.asarray(f), np.asarray(g)
+            # The population in as many threads as the front's groups: both sides use the
+            # same cores.
+            parts = np.array_split(np.asarray(x), threads)
+            if threads == 1:
+                results = [jax.block_until_ready(batch(jnp.asarray(parts[0])))]
+            else:
+                with ThreadPoolExecutor(threads) as pool:
+                    results = list(pool.map(lambda part: jax.block_until_ready(batch(jnp.asarray(part))), parts))
+            out["F"] = np.concatenate([np.asarray(f) for f, _ in results])
+            out["G"] = np.concatenate([np.asarray(g) for _, g in results])
 
     population, generations = (40, 10) if args.quick else (100, 300)
-    batch(jnp.asarray(np.tile(0.5 * (lower + upper), (population, 1))))   # compile
+    threads = args.groups or default_groups(width)
+    for part in np.array_split(np.tile(0.5 * (lower + upper), (population, 1)), threads):
+        batch(jnp.asarray(part))   # compile
     runs = []
     for seed in range(1, args.seeds + 1):
         t = time.perf_counter()

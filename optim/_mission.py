@@ -270,19 +270,23 @@ def design(problem: MissionProblem, starts: int = MISSION_STARTS, seed: int = 0,
 
 
 def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: int = 25, inner_steps: int = 10,
-                    progress=None, warm: list | None = None, width: int | None = None) -> list:
+                    progress=None, warm: list | None = None, width: int | None = None,
+                    hessian: str = "differences", groups: int = 1) -> list:
     """Solve several `MissionProblem`s of one structure (the same objective, variables,
     slopes and samples; any weights, scales, limits) in one vmapped program: `starts`
     starts each, all run together by `augmented_lagrangian(batched=True)`.
 
     **Arguments:** as `design`; `warm`: a `MissionDesign` or None for each problem;
     `width`: pad the batch with copies of the last problem to this many problems (so that
-    batches of different sizes run one compiled program; the copies' work is not counted).
+    batches of different sizes run one compiled program; the copies' work is not counted);
+    `hessian`, `groups`: the inner solve's Hessian and the threads the problems are
+    split over (`augmented_lagrangian`; the batch padded to a multiple of `groups`).
 
     **Returns:** a `MissionDesign` for each problem.
     """
     count = len(problems)
-    padded = list(problems) + [problems[-1]] * max(0, (width or count) - count)
+    width = -(-max(width or count, count) // groups) * groups
+    padded = list(problems) + [problems[-1]] * (width - count)
     nvar, names = len(problems[0].variables), problems[0].constraint_names()
     u = np.tile(initial_points(starts, seed, nvar), (len(padded), 1))
     lam0 = np.zeros((len(u), len(names)))
@@ -295,9 +299,12 @@ def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: i
     if len(padded) == 1:
         stacked = padded[0]
     else:
-        stacked = jax.tree.map(lambda *leaves: jnp.repeat(jnp.stack(leaves), starts, axis=0), *padded)
+        # In NumPy: on the host, a stack of a few numbers is cheaper than a dispatch to JAX.
+        stacked = jax.tree.map(lambda *leaves: np.repeat(np.stack([np.asarray(v) for v in leaves]), starts, axis=0),
+                               *padded)
     loop = augmented_lagrangian(stacked, u, np.repeat(np.asarray(scales), starts), len(names), max_outer, inner_steps,
-                                progress, "design", lam0=lam0, batched=len(padded) > 1)
+                                progress, "design", lam0=lam0, batched=len(padded) > 1, hessian=hessian,
+                                groups=groups if len(padded) > 1 else 1)
     return [_outcome(problems[k], loop, slice(k * starts, (k + 1) * starts), scales[k], units[k])
             for k in range(count)]
 

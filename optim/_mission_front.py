@@ -4,8 +4,10 @@ of a mission design."""
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
+import equinox as eqx
 import numpy as np
 
 import diffwheel as dw
@@ -45,8 +47,17 @@ def weight_grid(points: int) -> np.ndarray:
     return np.clip(np.array(rows), 0.0, 1.0)
 
 
+def default_groups(problems: int) -> int:
+    """The threads `mission_front` splits `problems` over by default: one a usable core,
+    with at least 4 problems a group (a narrower vmapped batch gains less from a core of
+    its own than it costs in a thread's start and join)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cores, problems // 4))
+
+
 def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confidence: float = MISSION_CONFIDENCE, starts: int = 4,
-                  progress=None, warm: bool = True, mass_levels: int = 0, together: bool = True, **solver) -> list[dict]:
+                  progress=None, warm: bool = True, mass_levels: int = 0, together: bool = True,
+                  hessian: str = "quasi-newton", groups: int | None = None, **solver) -> list[dict]:
     """The trade-off of energy per metre, wheel mass and climbable slope: a weighted-sum
     sweep, then an ε-constraint sweep where weighted sums cannot reach.
 
@@ -61,12 +72,16 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
 
     - `spec`: the rover; `weights`: (k, 3) rows (`weight_grid`).
     - `samples`, `confidence`: as `MissionProblem`; `starts`, `solver`: as `design`.
-    - `together`: solve the weighted sums together in one vmapped program, then the
-      ε-constraints together in the same program (`design_together`), each ε-constraint's
+    - `together`: solve the weighted sums together in one vmapped program a group of
+      `groups`, then the ε-constraints likewise (`design_together`), each ε-constraint's
       first start between the weighted-sum designs that bracket its limit in mass
       (`_epsilon_start`). Else one problem after another, each from the previous one's design and
       multipliers when `warm` (the front is continuous in the weights and limits).
     - `mass_levels`: how many ε-constraint designs (0: the weighted sums only).
+    - `hessian`, `groups` (with `together`): the inner solve's Hessian, "quasi-newton"
+      (by differences at each inner solve's first step, then damped BFGS) or
+      "differences" (at every step); and how many threads the problems are split over
+      (None: one a usable core, at least 4 problems a group; `design_together`).
 
     **Returns:** one dict a problem: the weights, the wheel-mass limit (None for a weighted
     sum), the design, its nominal metrics, status, model evaluations.
@@ -78,10 +93,14 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     scales = (max(m0["energy_per_metre"], 1e-9), max(m0["wheel_mass"], 1e-9), max(METRIC_QUANTITIES["max_slope_deg"].to_model(m0["max_slope_deg"]), 1e-3))
     weights = np.atleast_2d(weights)
 
+    # Every problem has the ε-constraints (absent ones inactive): one compiled solver. The
+    # problems differ in their weights and mass limit alone, set on one template (its soil
+    # samples drawn once).
+    template = MissionProblem(spec, "weighted", samples=samples, confidence=confidence, scales=scales, epsilon=True)
+
     def problem(w, max_wheel_mass=None):
-        # Every problem has the ε-constraints (absent ones inactive): one compiled solver.
-        return MissionProblem(spec, "weighted", samples=samples, confidence=confidence, weights=w, scales=scales,
-                              max_wheel_mass=max_wheel_mass, epsilon=True)
+        limit = template.max_wheel_mass if max_wheel_mass is None else np.float64(max_wheel_mass)
+        return eqx.tree_at(lambda p: (p.weights, p.max_wheel_mass), template, (np.asarray(w, np.float64), limit))
 
     def row(w, max_wheel_mass, p, result, metrics=None):
         metrics = design_metrics(spec, p, result.design) if metrics is None else metrics
@@ -99,19 +118,21 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
         return np.linspace(min(masses), max(masses), mass_levels + 2)[1:-1][::-1]
 
     if together:
-        width = max(len(weights), mass_levels)
+        if groups is None:
+            groups = default_groups(max(len(weights), mass_levels))
+        solver = dict(solver, hessian=hessian, groups=groups)
         problems = [problem(w) for w in weights]
-        results = design_together(problems, starts=starts, width=width, **solver)
+        results = design_together(problems, starts=starts, **solver)
         # The designs' metrics in one call a program, not one call a design.
-        metrics = designs_metrics(spec, base, [r.design for r in results], width)
+        metrics = designs_metrics(spec, base, [r.design for r in results])
         front = [row(w, None, p, r, m) for w, p, r, m in zip(weights, problems, results, metrics)]
         found = [(f, r) for f, r in zip(front, results) if r.status != "infeasible"]
         if mass_levels and found:
             levels = levels_of([f["wheel_mass"] for f, _ in found])
             eps = [problem((1.0, 0.0, 0.0), float(level)) for level in levels]
             warm_starts = [_epsilon_start(found, level, scales[0], eps[0].variables) for level in levels]
-            results = design_together(eps, starts=starts, width=width, warm=warm_starts, **solver)
-            metrics = designs_metrics(spec, base, [r.design for r in results], width)
+            results = design_together(eps, starts=starts, warm=warm_starts, **solver)
+            metrics = designs_metrics(spec, base, [r.design for r in results])
             front += [row((1.0, 0.0, 0.0), float(level), p, r, m) for level, p, r, m in zip(levels, eps, results, metrics)]
         return front
     front, previous = [], None

@@ -138,7 +138,7 @@ def _axes(batched: bool):
     return 0 if batched else None
 
 
-def _projected_newton(fun, u, steps, tolerance):
+def _projected_newton(fun, u, steps, tolerance, hessian="differences"):
     """Minimise `fun` over [0, 1]ⁿ from u by projected Newton (the module docstring): at
     most `steps` iterations, fewer once the projected gradient is below `tolerance` or a
     line search fails.
@@ -150,31 +150,58 @@ def _projected_newton(fun, u, steps, tolerance):
     flat). Unlike a quasi-Newton matrix it holds the penalty's curvature μ∇g∇gᵀ from the
     first step, so that a large μ does not slow the inner solve.
 
+    `hessian`: "differences", the Hessian above at every step; "quasi-newton", the
+    Hessian above at the first step only, then Powell-damped BFGS updates of it from each
+    step and its change of gradient (Nocedal & Wright, *Numerical Optimization*, 2006,
+    Procedure 18.2): a step costs its line search alone, n values and gradients fewer.
+    Under vmap a branch taken by some starts is computed for all, so that the choice is
+    made here, when the program is built, not at each step. The penalty's curvature,
+    fixed within an inner solve (λ and μ change only between them), is held from the
+    first step.
+
     **Returns:** (u, iterations, evaluations: each value and gradient, the first, the
-    Hessian's n a step and every line-search trial).
+    Hessian's n a difference and every line-search trial).
     """
     n = u.shape[0]
     eye = jnp.eye(n, dtype=u.dtype)
     value_and_grad = jax.value_and_grad(fun)
 
+    def differences(u, grad):
+        # Inwards from a bound.
+        h = jnp.where(u + _HESSIAN_STEP <= 1.0, _HESSIAN_STEP, -_HESSIAN_STEP)
+        _, shifted = jax.vmap(value_and_grad)(u + h[:, None] * eye)
+        matrix = (shifted - grad) / h[:, None]
+        return 0.5 * (matrix + matrix.T)
+
+    def damped_bfgs(matrix, step, change):
+        # Powell's damping keeps the matrix positive definite where the merit's curvature
+        # along the step is negative or small (a kink of the penalty, a concave stretch).
+        bs = matrix @ step
+        sbs = jnp.dot(step, bs)
+        sy = jnp.dot(step, change)
+        theta = jnp.where(sy >= 0.2 * sbs, 1.0, 0.8 * sbs / jnp.where(sbs - sy > 0, sbs - sy, 1.0))
+        r = theta * change + (1.0 - theta) * bs
+        sr = jnp.dot(step, r)
+        usable = (sbs > 1e-300) & (sr > 1e-300) & jnp.all(jnp.isfinite(r))
+        updated = matrix - jnp.outer(bs, bs) / jnp.where(usable, sbs, 1.0) + jnp.outer(r, r) / jnp.where(usable, sr, 1.0)
+        return jnp.where(usable, updated, matrix)
+
     def going(carry):
-        i, u, _, grad, _, failures = carry
+        i, u, _, grad, _, failures, _ = carry
         return (i < steps) & (jnp.max(jnp.abs(projected_gradient(u, grad))) > tolerance) & (failures < 1)
 
     def body(carry):
-        i, u, value, grad, count, failures = carry
+        i, u, value, grad, count, failures, matrix = carry
         pg = projected_gradient(u, grad)
         # Bertsekas' ε-active set: near a bound, with the gradient pushing outwards.
         eps = jnp.minimum(1e-3, jnp.max(jnp.abs(pg)))
         binding = ((u <= eps) & (grad > 0)) | ((u >= 1.0 - eps) & (grad < 0))
         free = ~binding
-        # Differences inwards from a bound.
-        h = jnp.where(u + _HESSIAN_STEP <= 1.0, _HESSIAN_STEP, -_HESSIAN_STEP)
-        _, shifted = jax.vmap(value_and_grad)(u + h[:, None] * eye)
-        hessian = (shifted - grad) / h[:, None]
-        hessian = 0.5 * (hessian + hessian.T)
+        hessian_evaluations = n if hessian == "differences" else 0
+        if hessian == "differences":
+            matrix = differences(u, grad)
         both = free[:, None] & free[None, :]
-        block = jnp.where(both, hessian, eye)
+        block = jnp.where(both, matrix, eye)
         w, v = jnp.linalg.eigh(block)
         w = jnp.maximum(jnp.abs(w), 1e-8 * jnp.maximum(jnp.max(jnp.abs(w)), 1.0))
         newton = -(v / w) @ (v.T @ jnp.where(free, grad, 0.0))
@@ -203,25 +230,33 @@ def _projected_newton(fun, u, steps, tolerance):
 
         k, _, new, v, g, ok = jax.lax.while_loop(trying, trial, (jnp.asarray(0), alpha0, u, value, grad,
                                                                  jnp.asarray(False)))
-        return (i + 1, jnp.where(ok, new, u), jnp.where(ok, v, value), jnp.where(ok, g, grad), count + n + k,
-                jnp.where(ok, 0, failures + 1))
+        if hessian != "differences":
+            matrix = jnp.where(ok, damped_bfgs(matrix, new - u, g - grad), matrix)
+        return (i + 1, jnp.where(ok, new, u), jnp.where(ok, v, value), jnp.where(ok, g, grad),
+                count + hessian_evaluations + k, jnp.where(ok, 0, failures + 1), matrix)
 
     value, grad = value_and_grad(u)
-    i, u, *_, count, _ = jax.lax.while_loop(going, body, (jnp.asarray(0), u, value, grad, jnp.asarray(1),
-                                                          jnp.asarray(0)))
+    if hessian == "differences":
+        matrix, first = eye, 1
+    elif hessian == "quasi-newton":
+        matrix, first = differences(u, grad), 1 + n
+    else:
+        raise ValueError(f"hessian must be 'differences' or 'quasi-newton', got {hessian!r}")
+    i, u, *_, count, _, _ = jax.lax.while_loop(going, body, (jnp.asarray(0), u, value, grad, jnp.asarray(first),
+                                                             jnp.asarray(0), matrix))
     return u, i, jnp.where(steps > 0, count, 0)
 
 
-@jit(static_argnames=("batched",))
-def _inner_solve(u, multipliers, penalty, problem, scale, steps, tolerance, batched=False):
-    """Projected Newton on the augmented Lagrangian for every start (`_projected_newton`),
-    `steps[k]` iterations at most for start k (0: a start already done).
+@jit(static_argnames=("batched", "hessian"))
+def _inner_solve(u, multipliers, penalty, problem, scale, steps, tolerance, batched=False, hessian="differences"):
+    """Projected Newton on the augmented Lagrangian for every start (`_projected_newton`,
+    with its `hessian`), `steps[k]` iterations at most for start k (0: a start already done).
 
     **Returns:** the starts' u, their iterations and their model evaluations.
     """
     def one(u, lam, mu, problem, scale, steps):
         fun = lambda u: _merit(u, lam, mu, problem, scale)  # noqa: E731
-        return _projected_newton(fun, u, steps, tolerance)
+        return _projected_newton(fun, u, steps, tolerance, hessian)
     axis = _axes(batched)
     return jax.vmap(one, in_axes=(0, 0, 0, axis, 0, 0))(u, multipliers, penalty, problem, scale, steps)
 
@@ -358,7 +393,8 @@ class MultiplierLoop:
 
 
 def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, inner_steps: int, progress=None,
-                         name: str = "optimise", on_update=None, lam0=None, batched: bool = False) -> MultiplierLoop:
+                         name: str = "optimise", on_update=None, lam0=None, batched: bool = False,
+                         hessian: str = "differences", groups: int = 1) -> MultiplierLoop:
     """The multiplier loop of `optimise`, for any problem with its interface (`lower`,
     `upper`, `goal`, ...): at most `inner_steps` projected-Newton iterations on the
     augmented Lagrangian for every start not yet done (`_inner_solve`), to a tolerance
@@ -373,10 +409,17 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     headed `name`; `on_update(x)`, called with every update's designs; `lam0`: the starts'
     initial multipliers (starts, constraints), e.g. a neighbouring problem's (a warm
     start; its penalty is not carried over); None: 0; `batched`: `problem` has a leading
-    axis of one problem a start (problems of one structure solved together).
+    axis of one problem a start (problems of one structure solved together); `hessian`:
+    the inner solve's, "differences" (at every Newton step) or "quasi-newton" (at each
+    inner solve's first step, then damped BFGS; `_projected_newton`); `groups`: split the
+    starts into this many equal groups, each run by its own loop in a thread of its own
+    (`_in_groups`).
 
     **Returns:** a `MultiplierLoop`.
     """
+    if groups > 1:
+        return _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, progress, name, on_update,
+                          lam0, batched, hessian)
     u = np.asarray(u, np.float64)
     starts, n = u.shape
     scale = np.broadcast_to(np.asarray(scale, np.float64), (starts,)).copy()
@@ -392,7 +435,7 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     for outer in range(1, max_outer + 1):
         steps = np.where(done, 0, inner_steps)
         new_u, its, count = (np.asarray(a) for a in _inner_solve(
-            u, lam, mu, problem, scale, steps, np.float64(tolerance), batched=batched))
+            u, lam, mu, problem, scale, steps, np.float64(tolerance), batched=batched, hessian=hessian))
         iterations += its
         evaluations += count + np.where(done, 0, 1)   # + the update's value and gradient
         new_lam, *diagnosis = (np.asarray(a) for a in _update(new_u, lam, mu, problem, scale, batched=batched))
@@ -420,6 +463,39 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
             break
     converged = (violation <= FEASIBILITY_TOLERANCE) & (kkt <= KKT_TOLERANCE)
     return MultiplierLoop(x, f, g, kkt, at_lower, at_upper, bound_mult, lam, converged, iterations, evaluations, outer)
+
+
+def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, progress, name, on_update, lam0,
+               batched, hessian) -> MultiplierLoop:
+    """`augmented_lagrangian` of equal groups of the starts, each in a thread of its own,
+    joined into one `MultiplierLoop` in the starts' order.
+
+    Why: a vmapped program runs one core, and every start in it for as long as the
+    slowest one needs. The compiled programs release the interpreter while they run, so
+    that groups run on as many cores as there are groups, and a group whose starts are
+    done stops without waiting for the others.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    u = np.asarray(u, np.float64)
+    starts = len(u)
+    if on_update is not None or starts % groups:
+        raise ValueError(f"groups must divide the {starts} starts and on_update be None, got groups={groups}")
+    size = starts // groups
+    scale = np.broadcast_to(np.asarray(scale, np.float64), (starts,))
+    lam0 = np.zeros((starts, constraints)) if lam0 is None else np.asarray(lam0, np.float64)
+
+    def group(k):
+        rows = slice(k * size, (k + 1) * size)
+        part = jax.tree.map(lambda a: a[rows], problem) if batched else problem
+        return augmented_lagrangian(part, u[rows], scale[rows], constraints, max_outer, inner_steps, progress,
+                                    f"{name} (group {k + 1}/{groups})", None, lam0[rows], batched, hessian)
+
+    with ThreadPoolExecutor(groups) as pool:
+        loops = list(pool.map(group, range(groups)))
+    fields = [f.name for f in dataclasses.fields(MultiplierLoop) if f.name != "updates"]
+    return MultiplierLoop(**{f: np.concatenate([getattr(loop, f) for loop in loops]) for f in fields},
+                          updates=max(loop.updates for loop in loops))
 
 
 def choose_start(f, g, done, scale=1.0) -> int:
