@@ -21,8 +21,7 @@ Hessian's differences, every line-search trial, one per multiplier update), summ
 problems, each weighted by the measured cost of a value and gradient against a value alone
 (both vmapped over a batch of the front's width, in this run). The front's problems are
 solved together (`mission_front(together=True)`: the weighted sums in one vmapped program a
-group, the groups in threads of their own, one a core; then the ε-constraints likewise; the
-inner solve's Hessian by differences at its first step, then damped BFGS). NSGA-II runs with several seeds (`--seeds`);
+group, the groups in threads of their own, one a core; then the ε-constraints likewise). NSGA-II runs with several seeds (`--seeds`);
 the gradient front's hypervolume is compared with the best of them, its wall time with the
 fastest run (the cases least favourable to the gradients). The section
 `rover_pareto` of the results file (benchmarks/results.json) is replaced.

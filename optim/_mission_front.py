@@ -57,7 +57,7 @@ def default_groups(problems: int) -> int:
 
 def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confidence: float = MISSION_CONFIDENCE, starts: int = 4,
                   progress=None, warm: bool = True, mass_levels: int = 0, together: bool = True,
-                  hessian: str = "quasi-newton", groups: int | None = None, **solver) -> list[dict]:
+                  hessian: str = "differences", groups: int | None = None, **solver) -> list[dict]:
     """The trade-off of energy per metre, wheel mass and climbable slope: a weighted-sum
     sweep, then an ε-constraint sweep where weighted sums cannot reach.
 
@@ -78,10 +78,13 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
       (`_epsilon_start`). Else one problem after another, each from the previous one's design and
       multipliers when `warm` (the front is continuous in the weights and limits).
     - `mass_levels`: how many ε-constraint designs (0: the weighted sums only).
-    - `hessian`, `groups` (with `together`): the inner solve's Hessian, "quasi-newton"
-      (by differences at each inner solve's first step, then damped BFGS) or
-      "differences" (at every step); and how many threads the problems are split over
-      (None: one a usable core, at least 4 problems a group; `design_together`).
+    - `hessian`, `groups` (with `together`): the inner solve's Hessian, "differences" (at
+      every step) or "quasi-newton" (by differences at each inner solve's first step, then
+      damped BFGS: fewer evaluations, but on the example rover's front it ends some
+      weighted sums at other, worse optima and leaves an ε-constraint unconverged, so it
+      is not the default); and how many threads the problems are split over (None: one a
+      usable core, at least 4 problems a group; `design_together`). The groups change no
+      design beyond the solver's tolerances: each problem's iterations are its own.
 
     **Returns:** one dict a problem: the weights, the wheel-mass limit (None for a weighted
     sum), the design, its nominal metrics, status, model evaluations.
@@ -120,11 +123,13 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     if together:
         if groups is None:
             groups = default_groups(max(len(weights), mass_levels))
-        solver = dict(solver, hessian=hessian, groups=groups)
+        # One width for both sweeps: one compiled program.
+        width = max(len(weights), mass_levels)
+        solver = dict(solver, hessian=hessian, groups=groups, width=width)
         problems = [problem(w) for w in weights]
         results = design_together(problems, starts=starts, **solver)
         # The designs' metrics in one call a program, not one call a design.
-        metrics = designs_metrics(spec, base, [r.design for r in results])
+        metrics = designs_metrics(spec, base, [r.design for r in results], width)
         front = [row(w, None, p, r, m) for w, p, r, m in zip(weights, problems, results, metrics)]
         found = [(f, r) for f, r in zip(front, results) if r.status != "infeasible"]
         if mass_levels and found:
@@ -132,7 +137,7 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
             eps = [problem((1.0, 0.0, 0.0), float(level)) for level in levels]
             warm_starts = [_epsilon_start(found, level, scales[0], eps[0].variables) for level in levels]
             results = design_together(eps, starts=starts, warm=warm_starts, **solver)
-            metrics = designs_metrics(spec, base, [r.design for r in results])
+            metrics = designs_metrics(spec, base, [r.design for r in results], width)
             front += [row((1.0, 0.0, 0.0), float(level), p, r, m) for level, p, r, m in zip(levels, eps, results, metrics)]
         return front
     front, previous = [], None
