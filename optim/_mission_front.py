@@ -49,8 +49,8 @@ def weight_grid(points: int) -> np.ndarray:
 
 def default_groups(problems: int) -> int:
     """The threads `mission_front` splits `problems` over by default: one a usable core,
-    with at least 4 problems a group (a narrower vmapped batch gains less from a core of
-    its own than it costs in a thread's start and join)."""
+    with at least 4 problems a group (a choice, so that a group stays a batch; only two
+    groups on two cores were measured, `benchmarks/rover_pareto.py`)."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return max(1, min(cores, problems // 4))
 
