@@ -99,7 +99,7 @@ def main(argv=None) -> int:
                             for p in front if p["status"] != "infeasible"])
     if args.no_nsga:
         print(json.dumps({"seconds": gradient_seconds, "evaluations": gradient_evaluations,
-                          "statuses": [p["status"] for p in front].count("converged"), "points": len(grad_points)}))
+                          "converged": [p["status"] for p in front].count("converged"), "points": len(grad_points)}))
         return 0
 
     # The cost of a value and gradient of the solver's (objective, constraints) against a
