@@ -22,8 +22,9 @@ problems, each weighted by the measured cost of a value and gradient against a v
 (both vmapped over a batch of the front's width, in this run). The front's problems are
 solved together (`mission_front(together=True)`: the weighted sums in one vmapped program a
 group, the groups in threads of their own, one a core; then the ε-constraints likewise). NSGA-II runs with several seeds (`--seeds`);
-the gradient front's hypervolume is compared with the best of them, its wall time with the
-fastest run (the cases least favourable to the gradients). The section
+the gradient front's hypervolume is compared with the best of them. The front is solved as
+many times as NSGA-II has seeds (the same solve each time), and the fastest of each side's
+runs are compared. The section
 `rover_pareto` of the results file (benchmarks/results.json) is replaced.
 """
 
@@ -90,10 +91,15 @@ def main(argv=None) -> int:
     width = max(len(weights), args.mass_levels)
     optim.mission_front(spec, weights, starts=args.starts, max_outer=1, inner_steps=args.inner,
                         mass_levels=args.mass_levels, **chosen)   # compile
-    t = time.perf_counter()
-    front = optim.mission_front(spec, weights, starts=args.starts, max_outer=args.outer, inner_steps=args.inner,
-                                mass_levels=args.mass_levels, **chosen)
-    gradient_seconds = time.perf_counter() - t
+    # The front is timed as often as NSGA-II has seeds and its fastest run compared with
+    # NSGA-II's fastest: the same solve each time, so the spread is the machine's.
+    front_seconds = []
+    for _ in range(args.seeds):
+        t = time.perf_counter()
+        front = optim.mission_front(spec, weights, starts=args.starts, max_outer=args.outer, inner_steps=args.inner,
+                                    mass_levels=args.mass_levels, **chosen)
+        front_seconds.append(time.perf_counter() - t)
+    gradient_seconds = min(front_seconds)
     gradient_evaluations = 1 + sum(p["evaluations"] for p in front)   # 1: the scales at the box centre
     grad_points = np.array([[p["energy_per_metre"], p["wheel_mass"], -np.radians(p["max_slope_deg"])]
                             for p in front if p["status"] != "infeasible"])
@@ -169,6 +175,7 @@ def main(argv=None) -> int:
                      "evaluations": gradient_evaluations, "gradient_cost_measured": measured_cost,
                      "gradient_cost": gradient_cost,
                      "evaluations_at_cost": gradient_evaluations * gradient_cost, "seconds": gradient_seconds,
+                     "seconds_each_run": front_seconds,
                      "hypervolume": float(hv(grad_points / scale))},
         "nsga2": {"population": population, "generations": generations, "seeds": nsga,
                   "evaluations": best["evaluations"], "hypervolume": best["hypervolume"],
