@@ -28,8 +28,14 @@ def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (`--dist loadgroup`, pyproject.toml): a test file's tests run on
     one worker, so that its module fixtures (compiled programs) are made once; each notebook
     is a group of its own, so that the notebooks spread over the workers. The notebooks,
-    the longest tests, go first, so that no worker is left with one at the end."""
+    the longest tests, go first, then the files that take minutes on one worker (each
+    compiles the mission or design programs several times), so that no worker is left
+    with one of them at the end."""
     for item in items:
         notebook = item.module.__name__ == "test_notebooks"
         item.add_marker(pytest.mark.xdist_group(item.nodeid if notebook else item.module.__name__))
-    items.sort(key=lambda item: item.module.__name__ != "test_notebooks")
+    items.sort(key=lambda item: (item.module.__name__ != "test_notebooks",
+                                 item.module.__name__ not in _MINUTES_ON_ONE_WORKER))
+
+
+_MINUTES_ON_ONE_WORKER = {"test_readme", "test_rover", "test_front", "test_sensitivity", "test_predict"}
