@@ -465,6 +465,10 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     return MultiplierLoop(x, f, g, kkt, at_lower, at_upper, bound_mult, lam, converged, iterations, evaluations, outer)
 
 
+# The shapes `_in_groups` has compiled its programs for, in this process.
+_COMPILED_GROUPS: set = set()
+
+
 def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, progress, name, on_update, lam0,
                batched, hessian) -> MultiplierLoop:
     """`augmented_lagrangian` of equal groups of the starts, each in a thread of its own,
@@ -485,11 +489,29 @@ def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, p
     scale = np.broadcast_to(np.asarray(scale, np.float64), (starts,))
     lam0 = np.zeros((starts, constraints)) if lam0 is None else np.asarray(lam0, np.float64)
 
+    def part_of(rows):
+        return jax.tree.map(lambda a: a[rows], problem) if batched else problem
+
     def group(k):
         rows = slice(k * size, (k + 1) * size)
-        part = jax.tree.map(lambda a: a[rows], problem) if batched else problem
-        return augmented_lagrangian(part, u[rows], scale[rows], constraints, max_outer, inner_steps, progress,
+        return augmented_lagrangian(part_of(rows), u[rows], scale[rows], constraints, max_outer, inner_steps, progress,
                                     f"{name} (group {k + 1}/{groups})", None, lam0[rows], batched, hessian)
+
+    # Every group runs one program (one shape). Threads that first call it together would
+    # each trace and compile it, side by side; it is compiled here once instead, by a call
+    # of no Newton iterations (one evaluation a start), the first time a shape is seen.
+    first = slice(0, size)
+    part = part_of(first)
+    leaves = jax.tree.leaves(part)
+    shape = (size, u.shape[1], constraints, batched, hessian, jax.tree.structure(part),
+             tuple((np.shape(a), np.result_type(a)) for a in leaves))
+    if shape not in _COMPILED_GROUPS:
+        mu = np.full(size, _INITIAL_PENALTY)
+        steps = np.where(np.ones(size, bool), 0, inner_steps)
+        jax.block_until_ready(_inner_solve(u[first], lam0[first], mu, part, scale[first].copy(), steps,
+                                           np.float64(_FIRST_INNER_TOLERANCE), batched=batched, hessian=hessian))
+        jax.block_until_ready(_update(u[first], lam0[first], mu, part, scale[first].copy(), batched=batched))
+        _COMPILED_GROUPS.add(shape)
 
     with ThreadPoolExecutor(groups) as pool:
         loops = list(pool.map(group, range(groups)))
