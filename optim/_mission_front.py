@@ -81,8 +81,9 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     - `hessian`, `groups` (with `together`): the inner solve's Hessian, "differences" (at
       every step) or "quasi-newton" (by differences at each inner solve's first step, then
       damped BFGS: fewer evaluations, but a matrix learnt along the path may lead a
-      start into another basin than Newton's, so it is not the default; docs/design.md); and how many threads the problems are split over (None: one a
-      usable core, at least 4 problems a group; `design_together`). The groups change no
+      start into another basin than Newton's, so it is not the default; docs/design.md);
+      and how many threads the problems are split over (None: one a usable core, at
+      least 4 problems a group; `design_together`). The groups change no
       design beyond the solver's tolerances: each problem's iterations are its own.
 
     **Returns:** one dict a problem: the weights, the wheel-mass limit (None for a weighted
