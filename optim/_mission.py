@@ -32,7 +32,14 @@ from diffwheel.model import to_model
 from ._defaults import MISSION_CONFIDENCE, MISSION_OBJECTIVES, MISSION_SAMPLES, MISSION_STARTS
 from ._problem import MAX_ENTRY_ANGLE
 from ._rover import ROVER_QUANTITIES, Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
-from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE, augmented_lagrangian, choose_start, initial_points
+from ._solver import (
+    FEASIBILITY_TOLERANCE,
+    INITIAL_PENALTY,
+    KKT_TOLERANCE,
+    augmented_lagrangian,
+    choose_start,
+    initial_points,
+)
 
 # A user's objectives, and the weighted sum of the trade-off sweep (`mission_front`).
 _OBJECTIVES = MISSION_OBJECTIVES + ("weighted",)
@@ -236,7 +243,8 @@ class MissionDesign:
     - `evaluations`: model evaluations over all starts, each a value and gradient of the
       objective and constraints over every soil sample (`MultiplierLoop.evaluations`; the
       objective's unit at the box centre counts one).
-    - `multipliers`: the returned start's λ, for a warm start (`design(warm=...)`).
+    - `multipliers`, `penalty`: the returned start's λ and μ, for a warm start
+      (`design(warm=...)`, `design_together(warm=..., warm_penalty=True)`).
     """
 
     design: dict
@@ -253,6 +261,7 @@ class MissionDesign:
     evaluations: int
     multipliers: np.ndarray
     converged_starts: int = 0
+    penalty: float | None = None
 
 
 def design(problem: MissionProblem, starts: int = MISSION_STARTS, seed: int = 0, max_outer: int = 25, inner_steps: int = 10,
@@ -271,12 +280,13 @@ def design(problem: MissionProblem, starts: int = MISSION_STARTS, seed: int = 0,
 
 def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: int = 25, inner_steps: int = 10,
                     progress=None, warm: list | None = None, width: int | None = None,
-                    hessian: str = "differences", groups: int = 1) -> list:
+                    hessian: str = "differences", groups: int = 1, warm_penalty: bool = False) -> list:
     """Solve several `MissionProblem`s of one structure (the same objective, variables,
     slopes and samples; any weights, scales, limits) in one vmapped program: `starts`
     starts each, all run together by `augmented_lagrangian(batched=True)`.
 
-    **Arguments:** as `design`; `warm`: a `MissionDesign` or None for each problem;
+    **Arguments:** as `design`; `warm`: a `MissionDesign` or None for each problem, whose
+    design and λ its first start begins at (and its penalty μ too if `warm_penalty`);
     `width`: pad the batch with copies of the last problem to this many problems (so that
     batches of different sizes run one compiled program; the copies' work is not counted);
     `hessian`, `groups`: the inner solve's Hessian and the threads the problems are
@@ -290,11 +300,14 @@ def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: i
     nvar, names = len(problems[0].variables), problems[0].constraint_names()
     u = np.tile(initial_points(starts, seed, nvar), (len(padded), 1))
     lam0 = np.zeros((len(u), len(names)))
+    mu0 = np.full(len(u), INITIAL_PENALTY)
     for k, w in enumerate(warm or []):
         if w is not None:
             lo, hi = np.asarray(problems[k].lower), np.asarray(problems[k].upper)
             u[k * starts] = np.clip((np.array([w.design[v] for v in problems[k].variables]) - lo) / (hi - lo), 0.0, 1.0)
             lam0[k * starts] = w.multipliers
+            if warm_penalty and w.penalty is not None:
+                mu0[k * starts] = w.penalty
     scales, units = zip(*(mission_scale(p) for p in padded))
     if len(padded) == 1:
         stacked = padded[0]
@@ -303,7 +316,7 @@ def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: i
         stacked = jax.tree.map(lambda *leaves: np.repeat(np.stack([np.asarray(v) for v in leaves]), starts, axis=0),
                                *padded)
     loop = augmented_lagrangian(stacked, u, np.repeat(np.asarray(scales), starts), len(names), max_outer, inner_steps,
-                                progress, "design", lam0=lam0, batched=len(padded) > 1, hessian=hessian,
+                                progress, "design", lam0=lam0, mu0=mu0, batched=len(padded) > 1, hessian=hessian,
                                 groups=groups if len(padded) > 1 else 1)
     return [_outcome(problems[k], loop, slice(k * starts, (k + 1) * starts), scales[k], units[k])
             for k in range(count)]
@@ -312,8 +325,8 @@ def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: i
 def _outcome(problem: MissionProblem, loop, rows: slice, scale, unit_evaluations: int) -> MissionDesign:
     """The `MissionDesign` of one problem from its starts' `rows` of the loop."""
     names = problem.constraint_names()
-    x, f, g, kkt, at_lower, at_upper, lam, done = (a[rows] for a in (
-        loop.x, loop.f, loop.g, loop.kkt, loop.at_lower, loop.at_upper, loop.multipliers, loop.done))
+    x, f, g, kkt, at_lower, at_upper, lam, mu, done = (a[rows] for a in (
+        loop.x, loop.f, loop.g, loop.kkt, loop.at_lower, loop.at_upper, loop.multipliers, loop.penalties, loop.done))
     starts = len(x)
     feasible = np.max(np.maximum(g, 0.0), axis=1) <= FEASIBILITY_TOLERANCE
     k = choose_start(f, g, done, scale)
@@ -336,7 +349,7 @@ def _outcome(problem: MissionProblem, loop, rows: slice, scale, unit_evaluations
                          kkt_residual=float(kkt[k]), iterations=int(loop.iterations[rows][k]), starts=starts,
                          feasible_starts=int(feasible.sum()),
                          evaluations=int(loop.evaluations[rows].sum()) + unit_evaluations, multipliers=lam[k],
-                         converged_starts=int(np.sum(done)))
+                         converged_starts=int(np.sum(done)), penalty=float(mu[k]))
 
 
 def mission_scale(problem: MissionProblem):

@@ -136,7 +136,18 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
             levels = levels_of([f["wheel_mass"] for f, _ in found])
             eps = [problem((1.0, 0.0, 0.0), float(level)) for level in levels]
             warm_starts = [_epsilon_start(found, level, scales[0], eps[0].variables) for level in levels]
-            results = design_together(eps, starts=starts, warm=warm_starts, **solver)
+            # The ε-starts carry their weighted-sum neighbour's penalty μ with its λ: they
+            # begin near feasibility, and a penalty reset to its first value lets the inner
+            # solve trade that feasibility away before μ has grown back. A problem that does
+            # not converge so is solved again with the first penalty, as a cold multiplier
+            # loop would be.
+            results = design_together(eps, starts=starts, warm=warm_starts, warm_penalty=True, **solver)
+            again = [k for k, r in enumerate(results) if r.status != "converged"]
+            if again:
+                retried = design_together([eps[k] for k in again], starts=starts,
+                                          warm=[warm_starts[k] for k in again], **solver)
+                for k, r in zip(again, retried):
+                    results[k] = _better(results[k], r)
             metrics = designs_metrics(spec, base, [r.design for r in results], width)
             front += [row((1.0, 0.0, 0.0), float(level), p, r, m) for level, p, r, m in zip(levels, eps, results, metrics)]
         return front
@@ -158,6 +169,16 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
         for level in levels_of([f["wheel_mass"] for f, _ in found]):
             solve((1.0, 0.0, 0.0), float(level))
     return front
+
+
+def _better(a, b):
+    """Of two `MissionDesign`s of one problem, the converged one, else the feasible one,
+    else `a`; both converged or both feasible: the better objective (`objective` is as
+    maximised). Each try's evaluations
+    are counted in the one returned."""
+    rank = {"converged": 0, "not converged": 1, "infeasible": 2}
+    best = min((a, b), key=lambda r: (rank[r.status], -r.objective if r.status != "infeasible" else 0.0))
+    return dataclasses.replace(best, evaluations=a.evaluations + b.evaluations)
 
 
 def _epsilon_start(found: list, level: float, energy_scale: float, variables: tuple):

@@ -73,7 +73,7 @@ _TRIALS = 5
 # Of the Hessian's forward differences, in u.
 _HESSIAN_STEP = 1e-6
 _ARMIJO = 1e-4
-_INITIAL_PENALTY, _MAX_PENALTY = 10.0, 1e8
+INITIAL_PENALTY, _MAX_PENALTY = 10.0, 1e8
 # μ grows while V does not fall below this fraction of its last value: the inner solve's
 # Newton steps are indifferent to μ's size, and the multipliers converge faster.
 _PENALTY_RATIO = 0.1
@@ -371,7 +371,8 @@ class MultiplierLoop:
 
     **Fields:** `x` designs; `f` objectives; `g` constraints; `kkt` projected KKT
     residuals; `at_lower`, `at_upper` bounds reached; `bound_multipliers`; `multipliers`
-    λ at the last update (a warm start's `lam0`); `done`
+    λ at the last update (a warm start's `lam0`); `penalties`, μ at the last update (a
+    warm start's `mu0`); `done`
     (feasible and stationary); `iterations` (Newton iterations); `evaluations` (model
     evaluations: each value and gradient of the objective and constraints counts one,
     line-search trials and multiplier updates included; a start's stop once it is done);
@@ -386,6 +387,7 @@ class MultiplierLoop:
     at_upper: np.ndarray
     bound_multipliers: np.ndarray
     multipliers: np.ndarray
+    penalties: np.ndarray
     done: np.ndarray
     iterations: np.ndarray
     evaluations: np.ndarray
@@ -394,12 +396,13 @@ class MultiplierLoop:
 
 def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, inner_steps: int, progress=None,
                          name: str = "optimise", on_update=None, lam0=None, batched: bool = False,
-                         hessian: str = "differences", groups: int = 1) -> MultiplierLoop:
+                         hessian: str = "differences", groups: int = 1, mu0=None) -> MultiplierLoop:
     """The multiplier loop of `optimise`, for any problem with its interface (`lower`,
     `upper`, `goal`, ...): at most `inner_steps` projected-Newton iterations on the
     augmented Lagrangian for every start not yet done (`_inner_solve`), to a tolerance
     that falls tenfold with each update to `INNER_TOLERANCE`; then λ ← max(0, λ + μg),
-    and μ ×10 where V (module docstring) did not halve and is above the feasibility
+    and μ ×10 where V (module docstring) did not fall below `_PENALTY_RATIO` of its last
+    value and is above the feasibility
     tolerance (`_update`); until every start is feasible and stationary or `max_outer`
     updates.
 
@@ -408,7 +411,8 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     g; `max_outer`, `inner_steps`; `progress`, a text stream for one line per update
     headed `name`; `on_update(x)`, called with every update's designs; `lam0`: the starts'
     initial multipliers (starts, constraints), e.g. a neighbouring problem's (a warm
-    start; its penalty is not carried over); None: 0; `batched`: `problem` has a leading
+    start); None: 0; `mu0`: the starts' initial penalties μ, e.g. that neighbour's last
+    ones; None: `INITIAL_PENALTY`; `batched`: `problem` has a leading
     axis of one problem a start (problems of one structure solved together); `hessian`:
     the inner solve's, "differences" (at every Newton step) or "quasi-newton" (at each
     inner solve's first step, then damped BFGS; `_projected_newton`); `groups`: split the
@@ -419,12 +423,12 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     """
     if groups > 1:
         return _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, progress, name, on_update,
-                          lam0, batched, hessian)
+                          lam0, batched, hessian, mu0)
     u = np.asarray(u, np.float64)
     starts, n = u.shape
     scale = np.broadcast_to(np.asarray(scale, np.float64), (starts,)).copy()
     lam = np.zeros((starts, constraints)) if lam0 is None else np.array(lam0, np.float64)
-    mu = np.full((starts,), _INITIAL_PENALTY)
+    mu = np.full((starts,), INITIAL_PENALTY) if mu0 is None else np.array(mu0, np.float64)
     last_measure = np.full(starts, np.inf)
     iterations = np.zeros(starts, dtype=int)
     evaluations = np.zeros(starts, dtype=int)
@@ -462,7 +466,8 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
         if done.all():
             break
     converged = (violation <= FEASIBILITY_TOLERANCE) & (kkt <= KKT_TOLERANCE)
-    return MultiplierLoop(x, f, g, kkt, at_lower, at_upper, bound_mult, lam, converged, iterations, evaluations, outer)
+    return MultiplierLoop(x, f, g, kkt, at_lower, at_upper, bound_mult, lam, mu, converged, iterations, evaluations,
+                          outer)
 
 
 # The shapes `_in_groups` has compiled its programs for, in this process.
@@ -470,7 +475,7 @@ _COMPILED_GROUPS: set = set()
 
 
 def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, progress, name, on_update, lam0,
-               batched, hessian) -> MultiplierLoop:
+               batched, hessian, mu0=None) -> MultiplierLoop:
     """`augmented_lagrangian` of equal groups of the starts, each in a thread of its own,
     joined into one `MultiplierLoop` in the starts' order.
 
@@ -488,6 +493,7 @@ def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, p
     size = starts // groups
     scale = np.broadcast_to(np.asarray(scale, np.float64), (starts,))
     lam0 = np.zeros((starts, constraints)) if lam0 is None else np.asarray(lam0, np.float64)
+    mu0 = np.full(starts, INITIAL_PENALTY) if mu0 is None else np.asarray(mu0, np.float64)
 
     def part_of(rows):
         return jax.tree.map(lambda a: a[rows], problem) if batched else problem
@@ -495,7 +501,8 @@ def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, p
     def group(k):
         rows = slice(k * size, (k + 1) * size)
         return augmented_lagrangian(part_of(rows), u[rows], scale[rows], constraints, max_outer, inner_steps, progress,
-                                    f"{name} (group {k + 1}/{groups})", None, lam0[rows], batched, hessian)
+                                    f"{name} (group {k + 1}/{groups})", None, lam0[rows], batched, hessian,
+                                    mu0=mu0[rows])
 
     # Every group runs one program (one shape). Threads that first call it together would
     # each trace and compile it, side by side; it is compiled here once instead, by a call
@@ -506,7 +513,7 @@ def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, p
     shape = (size, u.shape[1], constraints, batched, hessian, jax.tree.structure(part),
              tuple((np.shape(a), np.result_type(a)) for a in leaves))
     if shape not in _COMPILED_GROUPS:
-        mu = np.full(size, _INITIAL_PENALTY)
+        mu = mu0[first]
         steps = np.where(np.ones(size, bool), 0, inner_steps)
         jax.block_until_ready(_inner_solve(u[first], lam0[first], mu, part, scale[first].copy(), steps,
                                            np.float64(_FIRST_INNER_TOLERANCE), batched=batched, hessian=hessian))
