@@ -36,6 +36,7 @@ from ._solver import (
     FEASIBILITY_TOLERANCE,
     INITIAL_PENALTY,
     KKT_TOLERANCE,
+    TARGETS,
     augmented_lagrangian,
     choose_start,
     initial_points,
@@ -280,7 +281,8 @@ def design(problem: MissionProblem, starts: int = MISSION_STARTS, seed: int = 0,
 
 def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: int = 25, inner_steps: int = 10,
                     progress=None, warm: list | None = None, width: int | None = None,
-                    hessian: str = "differences", groups: int = 1, warm_penalty: bool = False) -> list:
+                    hessian: str = "differences", groups: int = 1, warm_penalty: bool = False,
+                    targets: tuple = TARGETS) -> list:
     """Solve several `MissionProblem`s of one structure (the same objective, variables,
     slopes and samples; any weights, scales, limits) in one vmapped program: `starts`
     starts each, all run together by `augmented_lagrangian(batched=True)`.
@@ -290,7 +292,8 @@ def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: i
     `width`: pad the batch with copies of the last problem to this many problems (so that
     batches of different sizes run one compiled program; the copies' work is not counted);
     `hessian`, `groups`: the inner solve's Hessian and the threads the problems are
-    split over (`augmented_lagrangian`; the batch padded to a multiple of `groups`).
+    split over (`augmented_lagrangian`; the batch padded to a multiple of `groups`);
+    `targets`: where a start is done (`augmented_lagrangian`).
 
     **Returns:** a `MissionDesign` for each problem.
     """
@@ -317,7 +320,7 @@ def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: i
                                *padded)
     loop = augmented_lagrangian(stacked, u, np.repeat(np.asarray(scales), starts), len(names), max_outer, inner_steps,
                                 progress, "design", lam0=lam0, mu0=mu0, batched=len(padded) > 1, hessian=hessian,
-                                groups=groups if len(padded) > 1 else 1)
+                                groups=groups if len(padded) > 1 else 1, targets=targets)
     return [_outcome(problems[k], loop, slice(k * starts, (k + 1) * starts), scales[k], units[k])
             for k in range(count)]
 

@@ -26,7 +26,12 @@ from ._mission import (
     sample_metrics,
 )
 from ._rover import RoverSpec, soil_samples
+from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE
 
+# A point of the front is done at the tolerances that make it "converged": the stricter
+# targets of a single design (`_solver.TARGETS`) make its several starts agree far below
+# them, which a front of one start a problem, read at its printed digits, does not use.
+_FRONT_TARGETS = (FEASIBILITY_TOLERANCE, KKT_TOLERANCE)
 # Soil samples the report's distributions are drawn from, independent of the design's.
 REPORT_SAMPLES = 1000
 _REPORT_SEED = 12345
@@ -74,9 +79,11 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
     - `samples`, `confidence`: as `MissionProblem`; `starts`, `solver`: as `design`.
     - `together`: solve the weighted sums together in one vmapped program a group of
       `groups`, then the ε-constraints likewise (`design_together`), each ε-constraint's
-      first start between the weighted-sum designs that bracket its limit in mass
-      (`_epsilon_start`). Else one problem after another, each from the previous one's design and
-      multipliers when `warm` (the front is continuous in the weights and limits).
+      first start between the weighted-sum designs that bracket its limit in mass, with the
+      lighter one's multipliers and penalty (`_epsilon_start`; one that does not converge
+      so is solved again with the first penalty). Else one problem after another, each
+      from the previous one's design and multipliers when `warm` (the front is continuous
+      in the weights and limits).
     - `mass_levels`: how many ε-constraint designs (0: the weighted sums only).
     - `hessian`, `groups` (with `together`): the inner solve's Hessian, "differences" (at
       every step) or "quasi-newton" (by differences at each inner solve's first step, then
@@ -125,7 +132,7 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
             groups = default_groups(max(len(weights), mass_levels))
         # One width for both sweeps: one compiled program.
         width = max(len(weights), mass_levels)
-        solver = dict(solver, hessian=hessian, groups=groups, width=width)
+        solver = dict(solver, hessian=hessian, groups=groups, width=width, targets=_FRONT_TARGETS)
         problems = [problem(w) for w in weights]
         results = design_together(problems, starts=starts, **solver)
         # The designs' metrics in one call a program, not one call a design.

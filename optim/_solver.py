@@ -54,10 +54,11 @@ from ._problem import CONSTRAINTS, DESIGN_VARIABLES, MAX_ENTRY_ANGLE, DesignProb
 
 FEASIBILITY_TOLERANCE = 1e-7
 KKT_TOLERANCE = 1e-6
-# A start runs on until it meets these, a hundredth and a tenth of the above: the starts
-# that end at one optimum then agree to far below the tolerances (and a start's
+# A start runs on until it meets these (feasibility, KKT), a hundredth and a tenth of the
+# above, unless told otherwise (`augmented_lagrangian(targets=...)`): the starts that end
+# at one optimum then agree to far below the tolerances (and a start's
 # objective gains little from its violation), at the cost of an update or two.
-_TARGET_FEASIBILITY, _TARGET_KKT = 1e-9, 1e-7
+TARGETS = (1e-9, 1e-7)
 # Of the merit's projected gradient in u, where the inner solve stops at the last
 # updates: below what the KKT test resolves.
 INNER_TOLERANCE = 1e-9
@@ -396,7 +397,8 @@ class MultiplierLoop:
 
 def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, inner_steps: int, progress=None,
                          name: str = "optimise", on_update=None, lam0=None, batched: bool = False,
-                         hessian: str = "differences", groups: int = 1, mu0=None) -> MultiplierLoop:
+                         hessian: str = "differences", groups: int = 1, mu0=None,
+                         targets: tuple = TARGETS) -> MultiplierLoop:
     """The multiplier loop of `optimise`, for any problem with its interface (`lower`,
     `upper`, `goal`, ...): at most `inner_steps` projected-Newton iterations on the
     augmented Lagrangian for every start not yet done (`_inner_solve`), to a tolerance
@@ -412,7 +414,8 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     headed `name`; `on_update(x)`, called with every update's designs; `lam0`: the starts'
     initial multipliers (starts, constraints), e.g. a neighbouring problem's (a warm
     start); None: 0; `mu0`: the starts' initial penalties μ, e.g. that neighbour's last
-    ones; None: `INITIAL_PENALTY`; `batched`: `problem` has a leading
+    ones; None: `INITIAL_PENALTY`; `targets`: (feasibility, KKT residual) at which a
+    start is done (`TARGETS`; at least the tolerances of `converged`); `batched`: `problem` has a leading
     axis of one problem a start (problems of one structure solved together); `hessian`:
     the inner solve's, "differences" (at every Newton step) or "quasi-newton" (at each
     inner solve's first step, then damped BFGS; `_projected_newton`); `groups`: split the
@@ -421,9 +424,11 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
 
     **Returns:** a `MultiplierLoop`.
     """
+    if not (0 < targets[0] <= FEASIBILITY_TOLERANCE and 0 < targets[1] <= KKT_TOLERANCE):
+        raise ValueError(f"targets must lie in (0, {FEASIBILITY_TOLERANCE}] and (0, {KKT_TOLERANCE}], got {targets}")
     if groups > 1:
         return _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, progress, name, on_update,
-                          lam0, batched, hessian, mu0)
+                          lam0, batched, hessian, mu0, targets)
     u = np.asarray(u, np.float64)
     starts, n = u.shape
     scale = np.broadcast_to(np.asarray(scale, np.float64), (starts,)).copy()
@@ -457,7 +462,7 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
         tolerance = max(INNER_TOLERANCE, 0.1 * tolerance)
         if on_update is not None:
             on_update(x)
-        done = (violation <= _TARGET_FEASIBILITY) & (kkt <= _TARGET_KKT)
+        done = (violation <= targets[0]) & (kkt <= targets[1])
         if progress is not None:
             ok = violation <= FEASIBILITY_TOLERANCE
             best = f"{f[ok].max():.8g}" if ok.any() else "none feasible yet"
@@ -475,7 +480,7 @@ _COMPILED_GROUPS: set = set()
 
 
 def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, progress, name, on_update, lam0,
-               batched, hessian, mu0=None) -> MultiplierLoop:
+               batched, hessian, mu0=None, targets=TARGETS) -> MultiplierLoop:
     """`augmented_lagrangian` of equal groups of the starts, each in a thread of its own,
     joined into one `MultiplierLoop` in the starts' order.
 
@@ -502,7 +507,7 @@ def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, p
         rows = slice(k * size, (k + 1) * size)
         return augmented_lagrangian(part_of(rows), u[rows], scale[rows], constraints, max_outer, inner_steps, progress,
                                     f"{name} (group {k + 1}/{groups})", None, lam0[rows], batched, hessian,
-                                    mu0=mu0[rows])
+                                    mu0=mu0[rows], targets=targets)
 
     # Every group runs one program (one shape). Threads that first call it together would
     # each trace and compile it, side by side; it is compiled here once instead, by a call

@@ -1,7 +1,7 @@
-"""Test-run settings: a compilation cache of this process's own (shared with the processes
-the tests start, so that each program compiles once per run; removed at the end). Under
-pytest-xdist each worker has its own: JAX writes its cache entries in place, and a
-process reading an entry another is writing would find it damaged. The command line's
+"""Test-run settings: one compilation cache for the run (shared by the pytest-xdist
+workers and the processes the tests start, so that each program compiles once per run;
+JAX locks the bounded cache that `enable_cache` sets, so workers may share it; made by the
+first process, inherited by the workers, removed by it at the end). The command line's
 resident server is off, so that each command a test runs is a process of its own and
 none outlives the run; test_server.py switches it on for its own tests."""
 
@@ -11,7 +11,10 @@ import tempfile
 
 import pytest
 
-_CACHE = tempfile.mkdtemp(prefix="diffwheel-test-cache-")
+_OWN_CACHE = "DIFFWHEEL_TEST_CACHE" not in os.environ
+if _OWN_CACHE:
+    os.environ["DIFFWHEEL_TEST_CACHE"] = tempfile.mkdtemp(prefix="diffwheel-test-cache-")
+_CACHE = os.environ["DIFFWHEEL_TEST_CACHE"]
 os.environ["DIFFWHEEL_CACHE_DIR"] = _CACHE
 os.environ["DIFFWHEEL_SERVER"] = "off"
 
@@ -21,7 +24,8 @@ diffwheel.enable_cache()  # the tests' own programs too: importing diffwheel lea
 
 
 def pytest_unconfigure(config):
-    shutil.rmtree(_CACHE, ignore_errors=True)
+    if _OWN_CACHE:
+        shutil.rmtree(_CACHE, ignore_errors=True)
 
 
 def pytest_collection_modifyitems(config, items):

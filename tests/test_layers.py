@@ -132,6 +132,36 @@ def test_importing_diffwheel_leaves_the_users_compilation_cache_alone(tmp_path):
     assert any(p.is_file() for p in cache.iterdir())
 
 
+def test_the_cache_is_locked_for_processes_that_share_it(tmp_path):
+    """`enable_cache` bounds the cache, so that JAX takes its file lock around each entry's
+    read and write (processes sharing the folder never read a half-written entry), and a
+    second process reads the first one's entry instead of compiling; a bound the user set
+    is kept."""
+    cache = tmp_path / "cache"
+    program = """
+        import jax, jax.numpy as jnp
+        import diffwheel as dw
+        {before}
+        dw.enable_cache()
+        print(jax.config.jax_compilation_cache_max_size)
+        jax.jit(lambda x: jnp.tanh(x) * 7.0 + x ** 5)(jnp.arange(3.0)).block_until_ready()
+    """
+    first = _run(program.format(before=""), cache)
+    from diffwheel.runtime._jax import CACHE_BYTES
+    assert first == str(CACHE_BYTES)
+    assert (cache / ".lockfile").exists()
+    entries = sorted(p.name for p in cache.iterdir() if p.name.endswith("-cache"))
+    assert entries, sorted(cache.iterdir())
+    # A read of an entry stamps its access time (the bound's LRU record).
+    stamps = {p.name: p.read_bytes() for p in cache.iterdir() if p.name.endswith("-atime")}
+    assert _run(program.format(before=""), cache) == first
+    read = [n for n, b in stamps.items() if (cache / n).read_bytes() != b]
+    assert read, "the second process compiled instead of reading the cache"
+    assert sorted(p.name for p in cache.iterdir() if p.name.endswith("-cache")) == entries
+    own = _run(program.format(before='jax.config.update("jax_compilation_cache_max_size", 12345678)'), cache)
+    assert own == "12345678"
+
+
 def test_float64_is_switched_on_by_the_model_as_documented():
     """The README's promise: diffwheel computes in float64 and switches JAX's x64 on when
     the model is first used; `import diffwheel` alone changes nothing."""

@@ -12,9 +12,10 @@ The cache is JAX's own (`jax_compilation_cache_dir`): an entry is keyed on the p
 its shapes, the compiler options and the JAX, jaxlib and XLA versions, so that it can
 change the time of an answer, never the answer. It lives in the user's cache directory
 (`platformdirs`), `DIFFWHEEL_CACHE_DIR` moves it and `DIFFWHEEL_CACHE_DIR=""` switches it
-off; a cache directory the user set for JAX is left as it is. A directory that cannot be
-used costs one warning line and leaves compiling as it was; a damaged entry is JAX's to
-skip (it warns and compiles).
+off; a cache directory the user set for JAX is left as it is. It is bounded (`CACHE_BYTES`,
+the least recently used entries evicted), so that JAX locks it and processes may share it.
+A directory that cannot be used costs one warning line and leaves compiling as it was; a
+damaged entry is JAX's to skip (it warns and compiles).
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ from ._host import CACHE_ENV, cache_directory
 from ._warnings import warn
 
 jax.config.update("jax_enable_x64", True)
+
+# The compilation cache's bound in bytes: far above what diffwheel's programs take.
+CACHE_BYTES = 2 * 1024**3
 
 # The folder of the cache `enable_cache` switched on (None if off or not usable), where
 # the stored traces (`_traces`) go too.
@@ -68,6 +72,12 @@ def enable_cache(path: str | None = None) -> str | None:
              f"(set {CACHE_ENV} to another folder, or to '' to switch the cache off)")
         return None
     jax.config.update("jax_compilation_cache_dir", path)
+    if jax.config.jax_compilation_cache_max_size == -1:   # not the user's own choice
+        # A bound makes JAX take a file lock around every read and write of an entry (and
+        # evict the least recently used): processes that share the folder (the resident
+        # server, a command run beside it, parallel test workers) never read an entry
+        # another is writing.
+        jax.config.update("jax_compilation_cache_max_size", CACHE_BYTES)
     enabled_directory = path
     # Every program, however quick to compile: the command line compiles many small ones.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
