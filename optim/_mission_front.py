@@ -32,6 +32,7 @@ from ._solver import FEASIBILITY_TOLERANCE, KKT_TOLERANCE
 # targets of a single design (`_solver.TARGETS`) make its several starts agree far below
 # them, which a front of one start a problem, read at its printed digits, does not use.
 _FRONT_TARGETS = (FEASIBILITY_TOLERANCE, KKT_TOLERANCE)
+
 # Soil samples the report's distributions are drawn from, independent of the design's.
 REPORT_SAMPLES = 1000
 _REPORT_SEED = 12345
@@ -181,8 +182,7 @@ def mission_front(spec: RoverSpec, weights: np.ndarray, samples: int = 1, confid
 def _better(a, b):
     """Of two `MissionDesign`s of one problem, the converged one, else the feasible one,
     else `a`; both converged or both feasible: the better objective (`objective` is as
-    maximised). Each try's evaluations
-    are counted in the one returned."""
+    maximised). Both tries' evaluations are counted in the one returned."""
     rank = {"converged": 0, "not converged": 1, "infeasible": 2}
     best = min((a, b), key=lambda r: (rank[r.status], -r.objective if r.status != "infeasible" else 0.0))
     return dataclasses.replace(best, evaluations=a.evaluations + b.evaluations)

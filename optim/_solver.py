@@ -404,9 +404,8 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     augmented Lagrangian for every start not yet done (`_inner_solve`), to a tolerance
     that falls tenfold with each update to `INNER_TOLERANCE`; then λ ← max(0, λ + μg),
     and μ ×10 where V (module docstring) did not fall below `_PENALTY_RATIO` of its last
-    value and is above the feasibility
-    tolerance (`_update`); until every start is feasible and stationary or `max_outer`
-    updates.
+    value and is above the feasibility tolerance (`_update`); until every start is
+    feasible and stationary (`targets`) or `max_outer` updates.
 
     **Arguments:** `problem`; `u`, the starts' box-scaled points (`initial_points`);
     `scale`, the objective's unit (a number, or one a start); `constraints`, the length of
@@ -415,12 +414,12 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     initial multipliers (starts, constraints), e.g. a neighbouring problem's (a warm
     start); None: 0; `mu0`: the starts' initial penalties μ, e.g. that neighbour's last
     ones; None: `INITIAL_PENALTY`; `targets`: (feasibility, KKT residual) at which a
-    start is done (`TARGETS`; at least the tolerances of `converged`); `batched`: `problem` has a leading
-    axis of one problem a start (problems of one structure solved together); `hessian`:
-    the inner solve's, "differences" (at every Newton step) or "quasi-newton" (at each
-    inner solve's first step, then damped BFGS; `_projected_newton`); `groups`: split the
-    starts into this many equal groups, each run by its own loop in a thread of its own
-    (`_in_groups`).
+    start is done (`TARGETS`; no looser than the tolerances of `converged`); `batched`:
+    `problem` has a leading axis of one problem a start (problems of one structure solved
+    together); `hessian`: the inner solve's, "differences" (at every Newton step) or
+    "quasi-newton" (at each inner solve's first step, then damped BFGS;
+    `_projected_newton`); `groups`: split the starts into this many equal groups, each run
+    by its own loop in a thread of its own (`_in_groups`).
 
     **Returns:** a `MultiplierLoop`.
     """
