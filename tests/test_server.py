@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -30,6 +31,10 @@ def environment(cache, served=True):
 
 def run(args, env, **kw):
     return subprocess.run([sys.executable, "-m", "diffwheel", *args], capture_output=True, text=True, env=env, **kw)
+
+
+def run_python(code, env):
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
 
 
 def alive(pid: int) -> bool:
@@ -121,9 +126,37 @@ def test_a_killed_server_is_replaced_and_the_answer_is_the_same(served):
     (old,) = status(env)
     os.kill(old["pid"], signal.SIGKILL)
     again = run(POINT + ["--json"], env)
-    assert again.returncode == 0 and again.stdout == first.stdout and "Traceback" not in again.stderr
+    assert again.returncode == 0 and again.stdout == first.stdout and again.stderr == first.stderr
     (new,) = status(env)
     assert new["pid"] != old["pid"]
+
+
+def test_a_server_that_hangs_up_unanswered_is_replaced(served):
+    """As a server just killed (or exiting at its idle time) does: it takes the
+    connection, then drops it. The command goes to a new server, not to this process."""
+    _, env = served
+    first = run(POINT + ["--json"], env)
+    where = run_python("from diffwheel.cli import _client; print(_client.socket_path())", env)
+    path = where.stdout.strip()
+    run(["server", "stop"], env, timeout=60)
+    dying = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    dying.bind(path)
+    dying.listen(1)
+
+    def hang_up():
+        connection, _ = dying.accept()
+        connection.close()
+        dying.close()
+        os.unlink(path)
+
+    thread = threading.Thread(target=hang_up, daemon=True)
+    thread.start()
+    again = run(POINT + ["--json"], env, timeout=180)
+    thread.join(timeout=1)
+    assert not thread.is_alive()  # the client did connect to the dying server
+    assert again.returncode == 0 and again.stdout == first.stdout and again.stderr == first.stderr
+    (new,) = status(env)
+    assert new["served"] == 1
 
 
 def test_an_interrupted_command_exits_130_and_the_next_one_is_answered(served):

@@ -255,17 +255,33 @@ def run_served(argv: list) -> int | None:
         return None
     try:
         with _turn(path, argv[0]) as ours:
-            return _send(path, argv, cwd) if ours else None
+            if not ours:
+                return None
+            for attempt in range(_ATTEMPTS):
+                if (code := _send(path, argv, cwd)) is not _STOPPED:
+                    return code
+                time.sleep(0.1 * (attempt + 1))
     except OSError:  # the lock file cannot be made: as no server
         return None
+    warn("the background server stopped; running here")
+    return None
+
+
+# A server that hung up before its first answer (`_send`). A server just killed, or
+# exiting as its idle time runs out, still takes connections until the kernel has torn
+# it down, and then drops them unanswered: the command is sent again, to a new server
+# once the old one has gone, before it runs here.
+_STOPPED = object()
+_ATTEMPTS = 3
 
 
 class _OutputError(Exception):
     """The caller's own output cannot be written (a full disk, a closed descriptor)."""
 
 
-def _send(path: Path, argv: list, cwd: str) -> int | None:
-    """`run_served` once this client has the server's turn."""
+def _send(path: Path, argv: list, cwd: str):
+    """`run_served` once this client has the server's turn: the command's exit status,
+    None where no server starts, or `_STOPPED`."""
     answered = False
     try:
         connection = _connect(path) or _start(path)
@@ -300,8 +316,7 @@ def _send(path: Path, argv: list, cwd: str) -> int | None:
         print("diffwheel: error: the background server stopped during the command; run it again "
               f"(or set {SERVER_ENV}=off)", file=sys.stderr)
         return 1
-    warn("the background server stopped; running here")
-    return None
+    return _STOPPED
 
 
 def output_error(stream, err: OSError) -> str:
