@@ -17,6 +17,8 @@ from pathlib import Path
 import diffwheel as dw
 from diffwheel import paper
 
+dw.enable_cache()  # compiled programs kept on disk: a second run of this notebook skips most of its compiling
+
 OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 
 # %% [markdown]

@@ -16,6 +16,8 @@ import diffwheel as dw
 from diffwheel import optim
 from diffwheel.analysis._sensitivity import ranked_inputs, sensitivity_report
 
+dw.enable_cache()  # compiled programs kept on disk: a second run of this notebook skips most of its compiling
+
 OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 
 # %% [markdown]

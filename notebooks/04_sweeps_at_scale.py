@@ -21,6 +21,8 @@ import numpy as np  # noqa: E402
 
 import diffwheel as dw  # noqa: E402
 
+dw.enable_cache()  # compiled programs kept on disk: a second run of this notebook skips most of its compiling
+
 OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 print("devices:", jax.devices())
 
@@ -33,7 +35,7 @@ print("devices:", jax.devices())
 start = time.perf_counter()
 ds = dw.sweep(diameter=np.linspace(0.2, 0.4, 20), width=np.linspace(0.1, 0.2, 10), load=32.7,
               slip=np.linspace(0.02, 0.6, 30))
-print(f"{ds.sizes} in {time.perf_counter() - start:.1f} s (including compilation)")
+print(f"{ds.sizes} in {time.perf_counter() - start:.1f} s (including compilation, or its loading from the cache)")
 print(ds["chi"].attrs, "infeasible points:", int((ds["status"] != 0).sum()))
 
 # %% [markdown]

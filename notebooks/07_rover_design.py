@@ -17,8 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from diffwheel import optim, pyplot, save_figure
+from diffwheel import enable_cache, optim, pyplot, save_figure
 from diffwheel.optim import _mission as mission
+
+enable_cache()  # compiled programs kept on disk: a second run of this notebook skips most of its compiling
 
 OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 ROOT = Path(optim.__file__).resolve().parents[1]

@@ -22,6 +22,8 @@ import numpy as np
 
 import diffwheel as dw
 
+dw.enable_cache()  # compiled programs kept on disk: a second run of this notebook skips most of its compiling
+
 OUT = Path(os.environ.get("DIFFWHEEL_NOTEBOOK_OUT", tempfile.mkdtemp()))
 
 # %% [markdown]
