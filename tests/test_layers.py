@@ -162,6 +162,37 @@ def test_the_cache_is_locked_for_processes_that_share_it(tmp_path):
     assert own == "12345678"
 
 
+def test_a_cache_written_without_a_bound_is_used_with_it(tmp_path):
+    """Entries written without a bound (an earlier diffwheel, a program of the user's own)
+    have no access stamp, and a bounded cache reads every entry's stamp before it writes:
+    `enable_cache` stamps them, so that the cache keeps working, without warnings."""
+    cache = tmp_path / "cache"
+    unbounded = """
+        import jax, jax.numpy as jnp
+        jax.config.update("jax_compilation_cache_dir", {cache!r})
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.jit(lambda x: jnp.sin(x) * 3.0 + x ** 3)(jnp.arange(3.0)).block_until_ready()
+    """.format(cache=str(cache))
+    _run(unbounded, cache)
+    old = sorted(p.name for p in cache.iterdir() if p.name.endswith("-cache"))
+    assert old and not [p for p in cache.iterdir() if p.name.endswith("-atime")]
+    bounded = """
+        import warnings
+        import jax, jax.numpy as jnp
+        import diffwheel as dw
+        dw.enable_cache()
+        with warnings.catch_warnings(record=True) as said:
+            warnings.simplefilter("always")
+            jax.jit(lambda x: jnp.tanh(x) * 7.0 + x ** 5)(jnp.arange(3.0)).block_until_ready()
+        print([str(w.message) for w in said if "cache" in str(w.message)])
+    """
+    assert _run(bounded, cache) == "[]"
+    entries = sorted(p.name for p in cache.iterdir() if p.name.endswith("-cache"))
+    assert set(old) < set(entries)  # the new program's entry was written
+    stamps = {p.name.removesuffix("-atime") for p in cache.iterdir() if p.name.endswith("-atime")}
+    assert {e.removesuffix("-cache") for e in entries} == stamps
+
+
 def test_float64_is_switched_on_by_the_model_as_documented():
     """The README's promise: diffwheel computes in float64 and switches JAX's x64 on when
     the model is first used; `import diffwheel` alone changes nothing."""

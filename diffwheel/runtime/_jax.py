@@ -78,7 +78,38 @@ def enable_cache(path: str | None = None) -> str | None:
         # server, a command run beside it, parallel test workers) never read an entry
         # another is writing.
         jax.config.update("jax_compilation_cache_max_size", CACHE_BYTES)
+    if jax.config.jax_compilation_cache_max_size != -1:
+        _stamp_unstamped(path)
     enabled_directory = path
     # Every program, however quick to compile: the command line compiles many small ones.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return path
+
+
+def _stamp_unstamped(path: str) -> None:
+    """Give each entry of the cache at `path` that has no access stamp one (its write
+    time). A bounded cache reads every entry's stamp before it writes a new entry (to
+    find the least recently used), and an unstamped one makes every write fail with a
+    warning: the entries of a cache written without a bound (an earlier diffwheel, a
+    program of the user's own) have none."""
+    import filelock
+    from jax._src import lru_cache  # the suffixes of JAX's entry files, not a copy of them
+
+    cache, stamp = getattr(lru_cache, "_CACHE_SUFFIX", "-cache"), getattr(lru_cache, "_ATIME_SUFFIX", "-atime")
+    try:
+        folder = os.scandir(path)
+        names = {entry.name for entry in folder}
+    except OSError:
+        return
+    unstamped = [n for n in names if n.endswith(cache) and n.removesuffix(cache) + stamp not in names]
+    if not unstamped:
+        return
+    try:
+        with filelock.FileLock(os.path.join(path, ".lockfile"), timeout=10):  # JAX's own lock of the folder
+            for name in unstamped:
+                entry, mark = os.path.join(path, name), os.path.join(path, name.removesuffix(cache) + stamp)
+                if os.path.exists(entry) and not os.path.exists(mark):
+                    with open(mark, "wb") as f:
+                        f.write(os.stat(entry).st_mtime_ns.to_bytes(8, "little"))
+    except (OSError, filelock.Timeout):
+        pass  # as before: JAX warns at a write and compiles
