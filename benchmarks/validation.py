@@ -158,6 +158,13 @@ def _checks(results: dict) -> list:
     return out
 
 
+def _held(results: dict) -> str:
+    """The sentence naming the start's soil keys that neither fit fits (they stay at the start)."""
+    fitted = set(results["fits"]["straight"]["keys"]) | set(results["fits"]["all"]["keys"])
+    held = [f"{k} = {v:g}" for k, v in results["start"].items() if k not in fitted]
+    return f" Held at the start in both fits (not fitted): {', '.join(held)}." if held else ""
+
+
 def markdown(results: dict, name: str = "validation") -> str:
     settings = results["settings"]
     options = {k: v for k, v in settings.items() if k in dw.OPTION_KEYS}
@@ -209,7 +216,8 @@ def markdown(results: dict, name: str = "validation") -> str:
         + f" (φ at the angle of repose, K_lateral = K, c1 and c2 of sand where the header gives none); "
         f"{results['starts']} starts each, the noise of each output estimated from its residuals. The error of an "
         "output is its mean |predicted − measured| over each row's load (forces) or radius (sinkage), as published "
-        "comparisons report them (`diffwheel predict`).",
+        "comparisons report them (`diffwheel predict`)."
+        + _held(results),
         "",
         "## Fitted on the straight runs, predicting the steered ones",
         "",
