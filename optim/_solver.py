@@ -518,7 +518,7 @@ def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, p
              tuple((np.shape(a), np.result_type(a)) for a in leaves))
     if shape not in _COMPILED_GROUPS:
         mu = mu0[first]
-        steps = np.where(np.ones(size, bool), 0, inner_steps)
+        steps = np.zeros(size, np.asarray(inner_steps).dtype)  # no iterations; the dtype of the loop's steps
         jax.block_until_ready(_inner_solve(u[first], lam0[first], mu, part, scale[first].copy(), steps,
                                            np.float64(_FIRST_INNER_TOLERANCE), batched=batched, hessian=hessian))
         jax.block_until_ready(_update(u[first], lam0[first], mu, part, scale[first].copy(), batched=batched))
