@@ -618,7 +618,14 @@ def travel(D, B, W, slip, soil, slip_angle=0.0, grouser_height=0.0, grouser_coun
 # front_friction (with bulldozing): F_f = tan φ R_B sgn(j_f)(1 − e^(−|j_f|/K_lat)),
 #   j_f = r (sin θf − sin θr) tan β_s, at x = r sin θf: F_y += F_f, M_z −= r sin θf F_f.
 
+# wall_friction: F_w = tan φ ∫ p(H)(1 − e^(−|j_w|~/K_lat)) m(|u|(x_f − x), K) u_x/|u| dx over
+#   the leading wall, |j_w|~ = √(j_w² + (ε K_lat)²) − ε K_lat (ε = 1e-3), u = (1 − (d_c/r)/κ,
+#   −(x/r)/κ) the wall's slip in its plane over v_x at its centre of pressure d_c = r cos θf +
+#   ζ_c below the axle, ζ_c = ∫ z dp / ∫ dp over the strip's depth H (dp/dz = p'(z)), 1/κ =
+#   1/(1 − i) driven, 1 + i skidding: P_D −= F_w.
+
 LATERAL_SHEAR_LAWS = ("independent", "resultant")
+WALL_SMOOTHING = 1e-3
 
 
 def _scaled_displacements(theta, g, r_s, tan_beta):
@@ -691,8 +698,33 @@ def _odd_wall_pressure(x, g, tan_beta, soil):
     return _passive_pressure(H, soil) * _odd_mobilised((x_f - x) * tan_beta, g["K_lateral"])
 
 
+def _wall_friction_density(x, g, tan_beta, soil):
+    """The along-heading friction per length of the leading wall at x, N/m (> 0 against
+    the travel)."""
+    r, theta_f, i = g["r"], g["theta_f"], g["slip"]
+    x_f = r * math.sin(theta_f)
+    H = max(math.sqrt((r - x) * (r + x)) - r * math.cos(theta_f), 0.0)
+    if H == 0.0:
+        return 0.0
+    j_w = (x_f - x) * tan_beta
+    eps = WALL_SMOOTHING * g["K_lateral"]
+    normal = _passive_pressure(H, soil) * -math.expm1(-(math.hypot(j_w, eps) - eps) / g["K_lateral"])
+    # p(z) = a z + b z²: the strip's pressure p'(z) = a + 2 b z at depth z, its centre
+    # ζ_c = ∫ z p' dz / ∫ p' dz = (a H²/2 + 2 b H³/3)/(a H + b H²).
+    Kpc, Kpgamma = _passive_factors(soil["phi"])
+    a, b = 0.67 * soil["c"] * Kpc, 0.5 * soil["gamma"] * Kpgamma
+    zeta = (a * H**2 / 2 + 2 * b * H**3 / 3) / (a * H + b * H**2) if a + b > 0 else 0.5 * H
+    turns = 1.0 / (1.0 - i) if i >= 0.0 else 1.0 + i
+    u_x, u_z = 1.0 - (r * math.cos(theta_f) + zeta) / r * turns, -(x / r) * turns
+    size = math.hypot(u_x, u_z)
+    if size == 0.0:
+        return 0.0
+    return math.tan(soil["phi"]) * normal * -math.expm1(-size * (x_f - x) / g["K"]) * u_x / size
+
+
 def steered(D, B, W, slip, soil, slip_angle=0.0, lateral_shear="independent", grouser_height=0.0,
-            grouser_count=0.0, pressure="bekker", bulldozing=True, theta_r=0.0, front_friction=False):
+            grouser_count=0.0, pressure="bekker", bulldozing=True, theta_r=0.0, front_friction=False,
+            wall_friction=False):
     """A driven or skidding (slip −1 <= i < 1), possibly grousered wheel at slip angle
     β_s = slip_angle (rad, (−π/2, π/2]) with the lateral shear law `lateral_shear`.
 
@@ -735,5 +767,7 @@ def steered(D, B, W, slip, soil, slip_angle=0.0, lateral_shear="independent", gr
         if front_friction and bulldozing:
             F_f = math.tan(soil["phi"]) * R_B * _odd_mobilised((x_f - x_r) * tan_beta, g["K_lateral"])
             F_y, M_z = F_y + F_f, M_z - x_f * F_f
+        if wall_friction:
+            P_D -= sum(_quad(_wall_friction_density, a, b, (g, tan_beta, soil)) for a, b in spans)
     return dict(theta_f=theta_f, sinkage=h, drawbar_pull=P_D, bulldozing_resistance=R_B, torque=T,
                 lateral_force=F_y, aligning_moment=M_z)

@@ -31,7 +31,8 @@ LAWS = ("independent", "resultant")
 # The option sets tested: each lateral shear law, and the steered preset (`Options.steered()`).
 CASES = {"independent": dict(lateral_shear="independent"), "resultant": dict(lateral_shear="resultant"),
          "steered": dict(lateral_shear="resultant", front_friction=True),
-         "slip_sinkage": dict(lateral_shear="resultant", front_friction=True)}
+         "slip_sinkage": dict(lateral_shear="resultant", front_friction=True),
+         "wall_friction": dict(lateral_shear="resultant", wall_friction=True)}
 SOIL = dict(ref.SOIL_TABLE1)
 # The soil keys a case adds: slip sinkage, n(i, β_s) = n + n1·i + n2·(i² + sin²β_s).
 CASE_SOIL = {"slip_sinkage": dict(n1=0.15, n2=0.5)}

@@ -245,6 +245,20 @@ def _sinkage_angle(slip_angle, soil: Soil):
     return slip_angle if slip_angle is not None and soil.n2 is not None else None
 
 
+def side_wall_nodes(theta_f, theta_r, r, nodes: int):
+    """The leading side wall's quadrature, x = r sin α for α in [θr, θf]: `(sin α, H, x_f − x,
+    dx)` at the nodes, H = r(cos α − cos θf) the wall's depth there (0 where a rebound past
+    −θf lifts the rim above the surface: no submerged wall) and dx the weights of ∫ dx. The
+    integrands are analytic in α: plain Gauss–Legendre."""
+    u, w = gauss_legendre(nodes)
+    alpha = theta_r + (theta_f - theta_r) * u
+    sin_alpha, cos_alpha = sin_cos(alpha)
+    half_sum, half_difference = 0.5 * (theta_f + alpha), 0.5 * (theta_f - alpha)
+    depth = jnp.maximum(2.0 * r * sin(half_sum) * sin(half_difference), 0.0)
+    travel = 2.0 * r * cos(half_sum) * sin(half_difference)         # x_f − x = r(sin θf − sin α)
+    return sin_alpha, depth, travel, (theta_f - theta_r) * w * r * cos_alpha
+
+
 def lateral_integrals(theta_f, wheel: Wheel, soil: Soil, slip, slip_angle, options: Options):
     """Lateral force and aligning moment of a wheel travelling at slip angle β_s
     (Ishigami et al. 2007), for scalar inputs.
@@ -305,18 +319,8 @@ def lateral_integrals(theta_f, wheel: Wheel, soil: Soil, slip, slip_angle, optio
     shear_force = r * wheel.width * jnp.sum(weight * tau_y)
     lever = r * (r + relative * r) if wheel.grousered else r**2
     shear_moment = lever * wheel.width * jnp.sum(weight * tau_y * sin_theta)
-    # The side wall, x = r sin α: the integrand is analytic in α (plain Gauss–Legendre).
-    u, w = gauss_legendre(nodes)
-    theta_r = options.theta_r
-    alpha = theta_r + (theta_f - theta_r) * u
-    sin_alpha, cos_alpha = sin_cos(alpha)
-    half_sum, half_difference = 0.5 * (theta_f + alpha), 0.5 * (theta_f - alpha)
-    # r(cos α − cos θf); 0 where a rebound past −θf lifts the rim above the surface (no
-    # submerged wall there).
-    depth = jnp.maximum(2.0 * r * sin(half_sum) * sin(half_difference), 0.0)
-    travel = 2.0 * r * cos(half_sum) * sin(half_difference)         # x_f − x = r(sin θf − sin α)
+    sin_alpha, depth, travel, dx = side_wall_nodes(theta_f, options.theta_r, r, nodes)
     pressure = passive_pressure(depth, soil) * options.shear.signed_mobilised(travel * tan_beta, soil.K_lateral, soil)
-    dx = (theta_f - theta_r) * w * r * cos_alpha
     wall_force = jnp.sum(dx * pressure)
     wall_moment = jnp.sum(dx * pressure * r * sin_alpha)
     return shear_force + wall_force, 0.0 - (shear_moment + wall_moment)  # 0.0 - : +0 at β_s = 0, not -0

@@ -352,6 +352,9 @@ class Options(eqx.Module):
     - `front_friction`: at a slip angle, the soil that the rim bulldozes slides sideways
       along its front, with Coulomb friction tan φ·R_B against the side-slip (in F_y and
       M_z; docs/model.md, "Slip angle"). Off in the reference.
+    - `wall_friction`: at a slip angle, the leading side wall slides past the soil it
+      presses, with Coulomb friction tan φ against its slip in its plane; its part along
+      the heading in F_x (`wall_friction`; docs/model.md, "Slip angle"). Off in the reference.
     - `bulldozing`: subtract the bulldozing resistance R_B (Eqs. 11–12) from the drawbar pull.
     - `theta_r`: exit angle θr <= 0, rad (0: no rebound).
     - `xi`: ratio ξ of the steering to the rolling contact area, (0, 1] (Eq. 15).
@@ -375,6 +378,8 @@ class Options(eqx.Module):
     front_friction: bool = _choice("front_friction", "F_f", "at a slip angle, the soil ahead of the rim slides "
                                    "along it: Coulomb friction tan φ·R_B against the side-slip", kind=bool,
                                    static=True, default=False)
+    wall_friction: bool = _choice("wall_friction", "F_w", "at a slip angle, Coulomb friction tan φ of the leading "
+                                  "side wall along the heading, in F_x", kind=bool, static=True, default=False)
     theta_r: jax.Array = _f("theta_r_deg", "rad", "θr", "exit angle (0: no rebound)", -90, 0, "(]",
                             q=dict(degrees=True), default=0.0)
     xi: jax.Array = _f("xi", "1", "ξ", "steering to rolling contact-area ratio (Eq. 15)", 0, 1, "(]", default=1.0)

@@ -7,9 +7,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._contact import Contact, Status, solve_rolling
+from ._contact import Contact, Status, side_wall_nodes, solve_rolling
+from ._elementary import cos
 from ._params import INPUT_QUANTITIES, WHEEL_QUANTITIES, Options, ParameterError, Soil, Wheel, ensure_in_range
-from ._stress import passive_pressure
+from ._stress import passive_pressure, passive_pressure_coefficients
 
 
 class RollingPerformance(eqx.Module):
@@ -78,6 +79,53 @@ def front_friction(state: Contact, resistance, wheel: Wheel, soil: Soil, slip_an
     reach = r * (jnp.sin(state.theta_f) - jnp.sin(state.theta_r))
     mobilised = options.shear.signed_mobilised(reach * jnp.tan(slip_angle), soil.K_lateral, soil)
     return jnp.tan(soil.phi) * resistance * mobilised, r * jnp.sin(state.theta_f)
+
+
+# Where the side wall's pressure, mobilised by |j_w|, is smoothed at β_s = 0: |j_w| is
+# read as √(j_w² + (ε K_lat)²) − ε K_lat, so that F_x is differentiable there.
+WALL_FRICTION_SMOOTHING = 1e-3
+
+
+def wall_friction(state: Contact, wheel: Wheel, soil: Soil, slip, slip_angle, options: Options):
+    """Friction of the leading side wall along the heading at slip angle β_s (the
+    `wall_friction` option), N: > 0 against the travel, subtracted from the drawbar pull.
+
+    The leading wall presses the soil beside it with the passive pressure of the side wall
+    (`lateral_integrals`: p(H)(1 − e^(−|j_w|/K_lat)) per length at x = r sin α, α ∈
+    [θr, θf], H = r(cos α − cos θf), j_w = (x_f − x) tan β_s) and slides past it:
+    Coulomb friction tan φ on the wall (Terzaghi's rough wall), against the wall's slip
+    in its own plane. The slip of the wall strip at x, at its centre of pressure d_c below
+    the axle (d_c = r cos θf + ζ_c, ζ_c = H(α_p/2 + 2β_p H/3)/(α_p + β_p H) for
+    p(z) = α_p z + β_p z²), is v_x(1 − (d_c/r)/κ) along the heading and −v_x (x/r)/κ
+    vertically (the wall turns with the wheel; 1/κ = rω/v_x: 1/(1 − i) driven, 1 + i
+    skidding, 0 locked), and the strip has slid |u|(x_f − x) since its soil met the front
+    (u that slip over v_x). The friction along the heading:
+
+        F_w = tan φ ∫ p(H)(1 − e^(−|j_w|/K_lat))·m(|u|(x_f − x), K)·u_x/|u| dx.
+
+    A locked or braked wheel's wall slides forward and resists; a driven wheel's, turning
+    faster than it travels, slides backwards below the axle and pushes. *Left out:* the
+    friction's vertical part (in the load balance) and its moment about the axle (in T).
+    """
+    r, theta_f = wheel.radius, state.theta_f
+    sin_alpha, depth, travel, dx = side_wall_nodes(theta_f, state.theta_r, r, options.nodes)
+    j_w = travel * jnp.tan(slip_angle)
+    scale = WALL_FRICTION_SMOOTHING * soil.K_lateral
+    smooth = jnp.sqrt(j_w**2 + scale**2) - scale
+    normal = passive_pressure(depth, soil) * options.shear.signed_mobilised(
+        jnp.where(j_w == 0.0, 0.0, smooth), soil.K_lateral, soil)
+    a_p, b_p = passive_pressure_coefficients(soil)
+    weight = a_p + b_p * depth
+    positive = weight > 0.0
+    centre = depth * jnp.where(positive, (0.5 * a_p + (2.0 / 3.0) * b_p * depth) / jnp.where(positive, weight, 1.0),
+                               0.5)
+    turns = jnp.where(slip >= 0.0, 1.0 / (1.0 - jnp.where(slip >= 0.0, slip, 0.0)), 1.0 + slip)   # 1/κ = rω/v_x
+    along = 1.0 - (r * cos(theta_f) + centre) / r * turns
+    down = sin_alpha * turns
+    length = jnp.sqrt(along**2 + down**2)
+    slid = options.shear.signed_mobilised(length * travel, soil.K, soil)
+    direction = along / jnp.where(length > 0.0, length, 1.0)
+    return jnp.tan(soil.phi) * jnp.sum(dx * normal * slid * direction)
 
 
 def require_one_point(**inputs) -> None:
@@ -198,6 +246,8 @@ def rolling_performance(wheel: Wheel, soil: Soil, load, slip, options: Options =
     resistance = bulldozing_resistance(state.sinkage, wheel, soil)
     pull = horizontal - resistance if options.bulldozing else horizontal
     lateral_force, aligning_moment = (jnp.zeros_like(torque), jnp.zeros_like(torque)) if lateral is None else lateral
+    if lateral is not None and options.wall_friction:
+        pull = pull - wall_friction(state, wheel, soil, slip, slip_angle, options)
     if lateral is not None and options.front_friction and options.bulldozing:
         friction, lever = front_friction(state, resistance, wheel, soil, slip_angle, options)
         lateral_force, aligning_moment = lateral_force + friction, aligning_moment - lever * friction
