@@ -33,6 +33,9 @@ CASES = {"independent": dict(lateral_shear="independent"), "resultant": dict(lat
          "steered": dict(lateral_shear="resultant", front_friction=True),
          "slip_sinkage": dict(lateral_shear="resultant", front_friction=True),
          "wall_friction": dict(lateral_shear="resultant", wall_friction=True)}
+# With rear contact (θr < 0) at a slip angle: the side wall reaches behind the axle, and
+# its friction's direction turns sharply below it, where the wall's slip is least.
+OTHER_CASES = {"rear": dict(lateral_shear="resultant", wall_friction=True, theta_r=-0.25)}
 SOIL = dict(ref.SOIL_TABLE1)
 # The soil keys a case adds: slip sinkage, n(i, β_s) = n + n1·i + n2·(i² + sin²β_s).
 CASE_SOIL = {"slip_sinkage": dict(n1=0.15, n2=0.5)}
@@ -45,7 +48,7 @@ def _model(x, law):
     p = dict(zip(INPUTS, x))
     soil = dw.Soil(**{**SOIL, **CASE_SOIL.get(law, {}), **{k: p[k] for k in ("n", "K", "K_lateral", "c", "phi")}})
     wheel = dw.Wheel(p["diameter"], p["width"], p["grouser_height"], 18.0)
-    out = dw.evaluate(wheel, soil, p["load"], p["slip"], 0.4, dw.Options(**CASES[law]),
+    out = dw.evaluate(wheel, soil, p["load"], p["slip"], 0.4, dw.Options(**{**CASES, **OTHER_CASES}[law]),
                       slip_angle=p["slip_angle"], throw=False)
     values = out.outputs()
     return jnp.stack([values[k] for k in OUTPUTS]), out.status
@@ -70,7 +73,7 @@ def _reference(row, law):
     p = dict(zip(INPUTS, row))
     soil = {**SOIL, **CASE_SOIL.get(law, {}), **{k: float(p[k]) for k in ("n", "K", "K_lateral", "c", "phi")}}
     out = ref.steered(p["diameter"], p["width"], p["load"], p["slip"], soil, slip_angle=p["slip_angle"],
-                      grouser_height=p["grouser_height"], grouser_count=18.0, **CASES[law])
+                      grouser_height=p["grouser_height"], grouser_count=18.0, **{**CASES, **OTHER_CASES}[law])
     return np.array([out[k] for k in OUTPUTS])
 
 
@@ -172,6 +175,24 @@ def test_model_near_reference_where_the_rule_is_coarse(law):
     want = np.array([_reference(row, law) for row in rows])
     floor = np.array([_scale(row) for row in rows]) * 1e-3
     assert (np.abs(got - want) / np.maximum(np.abs(want), floor)).max() <= 1e-3
+
+
+def test_rear_contact_at_a_slip_angle_near_reference():
+    """θr = −0.25 rad (behind −θf too, where the rim is above the surface and no wall is
+    submerged) with the side wall's friction: within 1e-4 relative of the reference
+    (floored at 1e-4 of the natural scale) at 28 points; the rolling outputs within 1e-8."""
+    function = jax.jit(jax.vmap(lambda x: _model(x, "rear")))
+    rows = _points(2631, "rear")
+    got, status = _padded(function, rows, BATCH)
+    want = np.array([_reference(row, "rear") for row in rows])
+    assert (status == 0).all()
+    theta_f = want[:, OUTPUTS.index("theta_f")]
+    assert (theta_f < 0.25).sum() >= 3 and (theta_f > 0.25).sum() >= 3   # both sides of −θf = θr
+    scale = np.array([_scale(row) for row in rows])
+    error = np.abs(got - want) / np.maximum(np.abs(want), 1e-4 * scale)
+    assert error.max() <= 1e-4, (np.unravel_index(error.argmax(), error.shape), error.max())
+    rolling = [OUTPUTS.index(k) for k in ("theta_f", "sinkage", "bulldozing_resistance", "torque")]
+    assert (np.abs(got - want)[:, rolling] / np.maximum(np.abs(want), 1e-8 * scale)[:, rolling]).max() <= 1e-8
 
 
 @pytest.mark.parametrize("law", CASES)

@@ -246,11 +246,13 @@ def _sinkage_angle(slip_angle, soil: Soil):
 
 
 def side_wall_nodes(theta_f, theta_r, r, nodes: int):
-    """The leading side wall's quadrature, x = r sin α for α in [θr, θf]: `(sin α, H, x_f − x,
-    dx)` at the nodes, H = r(cos α − cos θf) the wall's depth there (0 where a rebound past
-    −θf lifts the rim above the surface: no submerged wall) and dx the weights of ∫ dx. The
-    integrands are analytic in α: plain Gauss–Legendre."""
+    """The leading side wall's quadrature, x = r sin α for α in [max(θr, −θf), θf]: `(sin α,
+    H, x_f − x, dx)` at the nodes, H = r(cos α − cos θf) the wall's depth there and dx the
+    weights of ∫ dx. Behind −θf (a rebound past it) the rim is above the surface and no
+    wall is submerged: the interval ends there, so that the integrands, analytic in α on
+    it, take plain Gauss–Legendre (H's corner at −θf would cost it its accuracy)."""
     u, w = gauss_legendre(nodes)
+    theta_r = jnp.maximum(theta_r, -theta_f)
     alpha = theta_r + (theta_f - theta_r) * u
     sin_alpha, cos_alpha = sin_cos(alpha)
     half_sum, half_difference = 0.5 * (theta_f + alpha), 0.5 * (theta_f - alpha)
