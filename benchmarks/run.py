@@ -205,9 +205,13 @@ def steered_gradient_ratio(count: int, settings: dict) -> dict:
 
 
 # The steered section's variants, by `--set` keys: the reference laws (results key "today"), the
-# resultant lateral shear law ("steered"), and that law with slip sinkage (`n2`).
+# resultant lateral shear law ("steered"), that law with slip sinkage (`n2`), and with the
+# side wall's friction too (`wall_friction`).
 STEERED_VARIANTS = (("today", {"lateral_shear": "independent"}), ("steered", {"lateral_shear": "resultant"}),
-                    ("slip_sinkage", {"lateral_shear": "resultant", "n2": 0.4}))
+                    ("slip_sinkage", {"lateral_shear": "resultant", "n2": 0.4}),
+                    ("wall_friction", {"lateral_shear": "resultant", "n2": 0.4, "wall_friction": True}))
+# The variants the steered targets hold for: every one but the reference's.
+_STEERED_NEW = tuple(name for name, _ in STEERED_VARIANTS if name != "today")
 
 
 def steered_ab(count: int = 1 << 16, gradient_count: int = 8192) -> dict:
@@ -509,9 +513,9 @@ _ALONE = {
                           "cross_validation_over_one_fit": lambda s: s["cross_validation"]["ratio"]}),
     # The new laws' targets hold for each of them: the slower variant is the one judged.
     "steered": (steered_ab, {"steered_points_per_second": lambda s: min(
-                                 s[v]["full_chi_points_per_second"] for v in ("steered", "slip_sinkage")),
+                                 s[v]["full_chi_points_per_second"] for v in _STEERED_NEW),
                              "steered_gradient_over_forward": lambda s: max(
-                                 s[v]["gradient"]["gradient_over_forward"] for v in ("steered", "slip_sinkage"))}),
+                                 s[v]["gradient"]["gradient_over_forward"] for v in _STEERED_NEW)}),
     "startup": (startup_seconds, {"evaluate_warm_over_scipy": lambda s: s["ratios"]["evaluate_warm"],
                                   "evaluate_cold_over_scipy": lambda s: s["ratios"]["evaluate_cold"],
                                   "optimise_warm_over_scipy": lambda s: s["ratios"]["optimise_warm"],

@@ -92,7 +92,7 @@ def wall_friction(state: Contact, wheel: Wheel, soil: Soil, slip, slip_angle, op
 
     The leading wall presses the soil beside it with the passive pressure of the side wall
     (`lateral_integrals`: p(H)(1 − e^(−|j_w|/K_lat)) per length at x = r sin α, α ∈
-    [θr, θf], H = r(cos α − cos θf), j_w = (x_f − x) tan β_s) and slides past it:
+    [max(θr, −θf), θf], H = r(cos α − cos θf), j_w = (x_f − x) tan β_s) and slides past it:
     Coulomb friction tan φ on the wall (Terzaghi's rough wall), against the wall's slip
     in its own plane. The slip of the wall strip at x, at its centre of pressure d_c below
     the axle (d_c = r cos θf + ζ_c, ζ_c = H(α_p/2 + 2β_p H/3)/(α_p + β_p H) for

@@ -97,8 +97,8 @@ def _stamp_unstamped(path: str) -> None:
 
     cache, stamp = getattr(lru_cache, "_CACHE_SUFFIX", "-cache"), getattr(lru_cache, "_ATIME_SUFFIX", "-atime")
     try:
-        folder = os.scandir(path)
-        names = {entry.name for entry in folder}
+        with os.scandir(path) as folder:
+            names = {entry.name for entry in folder}
     except OSError:
         return
     unstamped = [n for n in names if n.endswith(cache) and n.removesuffix(cache) + stamp not in names]
