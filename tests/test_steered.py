@@ -253,6 +253,25 @@ def test_continuous_and_differentiable_through_zero_slip(law):
     assert np.all(np.abs(ja - jb) <= 1e-4 * np.maximum(np.abs(ja), 1.0))
 
 
+def test_the_wall_friction_is_differentiable_through_zero_slip_angle():
+    """The side wall's friction grows with its normal force, as |β_s|: smoothed (docs/model.md,
+    "Slip angle"), F_x is differentiable at β_s = 0. At β_s = ±1e-9, driven and locked,
+    every even output's slope in β_s is within 1e-6 of the output's scale per radian of 0
+    (a corner would leave F_x a slope of the wall's friction per radian, ~10 N here), and
+    the outputs are within 1e-9 relative of the straight wheel's."""
+    rows = np.array([[0.3, 0.15, 49.0, slip, beta, 1.1, 0.01, 0.01, 200.0, np.deg2rad(32), 0.0]
+                     for slip in (-1.0, 0.3) for beta in (1e-9, -1e-9, 0.0)])
+    beta = INPUTS.index("slip_angle")
+    slopes = _padded(_jacobian["wall_friction"], rows, JACOBIAN_BATCH)[0][:, :, beta]
+    values = model_batch(rows, "wall_friction")[0]
+    even = [k for k, name in enumerate(OUTPUTS) if name not in ("lateral_force", "aligning_moment")]
+    scale = np.array([_scale(row) for row in rows])
+    assert np.all(np.abs(slopes[:, even]) <= 1e-6 * scale[:, even])
+    straight = values[2::3]
+    for shift in (0, 1):
+        assert np.all(np.abs(values[shift::3][:, even] - straight[:, even]) <= 1e-9 * scale[::3][:, even])
+
+
 def test_the_resultant_law_shares_one_strength():
     """At the paper's wheel: with the resultant law the side force falls as the slip grows
     (the longitudinal shear takes the strength), the wheel sinks deeper and pulls less at
