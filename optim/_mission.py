@@ -34,11 +34,11 @@ from ._problem import MAX_ENTRY_ANGLE
 from ._rover import ROVER_QUANTITIES, Rover, RoverSpec, max_slope, mission_metrics, point_turn_moment, soil_samples
 from ._solver import (
     FEASIBILITY_TOLERANCE,
-    INITIAL_PENALTY,
     KKT_TOLERANCE,
     TARGETS,
     augmented_lagrangian,
     choose_start,
+    initial_penalties,
     initial_points,
 )
 
@@ -303,7 +303,7 @@ def design_together(problems: list, starts: int = 1, seed: int = 0, max_outer: i
     nvar, names = len(problems[0].variables), problems[0].constraint_names()
     u = np.tile(initial_points(starts, seed, nvar), (len(padded), 1))
     lam0 = np.zeros((len(u), len(names)))
-    mu0 = np.full(len(u), INITIAL_PENALTY)
+    mu0 = initial_penalties(len(u))
     for k, w in enumerate(warm or []):
         if w is not None:
             lo, hi = np.asarray(problems[k].lower), np.asarray(problems[k].upper)

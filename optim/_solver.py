@@ -75,6 +75,11 @@ _TRIALS = 5
 _HESSIAN_STEP = 1e-6
 _ARMIJO = 1e-4
 INITIAL_PENALTY, _MAX_PENALTY = 10.0, 1e8
+
+
+def initial_penalties(starts: int, mu0=None) -> np.ndarray:
+    """Each start's first penalty μ: `mu0` (one a start) or `INITIAL_PENALTY` for all."""
+    return np.full(starts, INITIAL_PENALTY) if mu0 is None else np.array(mu0, np.float64)
 # μ grows while V does not fall below this fraction of its last value: the inner solve's
 # Newton steps are indifferent to μ's size, and the multipliers converge faster.
 _PENALTY_RATIO = 0.1
@@ -432,7 +437,7 @@ def augmented_lagrangian(problem, u, scale, constraints: int, max_outer: int, in
     starts, n = u.shape
     scale = np.broadcast_to(np.asarray(scale, np.float64), (starts,)).copy()
     lam = np.zeros((starts, constraints)) if lam0 is None else np.array(lam0, np.float64)
-    mu = np.full((starts,), INITIAL_PENALTY) if mu0 is None else np.array(mu0, np.float64)
+    mu = initial_penalties(starts, mu0)
     last_measure = np.full(starts, np.inf)
     iterations = np.zeros(starts, dtype=int)
     evaluations = np.zeros(starts, dtype=int)
@@ -497,7 +502,7 @@ def _in_groups(groups, problem, u, scale, constraints, max_outer, inner_steps, p
     size = starts // groups
     scale = np.broadcast_to(np.asarray(scale, np.float64), (starts,))
     lam0 = np.zeros((starts, constraints)) if lam0 is None else np.asarray(lam0, np.float64)
-    mu0 = np.full(starts, INITIAL_PENALTY) if mu0 is None else np.asarray(mu0, np.float64)
+    mu0 = initial_penalties(starts, mu0)
 
     def part_of(rows):
         return jax.tree.map(lambda a: a[rows], problem) if batched else problem
