@@ -434,15 +434,20 @@ def bekker_entry_angle(wheel: Wheel, soil: Soil, load, slip, options: Options = 
 
 def _load_balance(theta_f, params):
     """The load-balance residual W(θf) − W of Eq. 8 (N) and the outputs at θf: the other
-    two rim integrals (horizontal, torque) and, at a slip angle, the lateral force and
-    aligning moment (`lateral_integrals`): the system `_entry_angle` solves and
-    differentiates. The lateral stresses do not enter the residual."""
+    two rim integrals (horizontal, torque): the system `_entry_angle` solves and
+    differentiates."""
     wheel, soil, load, slip, options, slip_angle = params
     vertical, horizontal, torque = rim_integrals(theta_f, wheel, soil, slip, options,
                                                  slip_angle=_coupled(slip_angle, options),
                                                  sinkage_angle=_sinkage_angle(slip_angle, soil))
-    lateral = () if slip_angle is None else lateral_integrals(theta_f, wheel, soil, slip, slip_angle, options)
-    return vertical - load, (horizontal, torque, *lateral)
+    return vertical - load, (horizontal, torque)
+
+
+def _lateral_outputs(theta_f, params):
+    """At a slip angle, the lateral force and aligning moment at θf (`lateral_integrals`),
+    else (): outputs of `_entry_angle` that do not enter the residual."""
+    wheel, soil, load, slip, options, slip_angle = params
+    return () if slip_angle is None else lateral_integrals(theta_f, wheel, soil, slip, slip_angle, options)
 
 
 def _secant_solve(params):
@@ -456,9 +461,9 @@ def _secant_solve(params):
     steps use a coarse rule (`_COARSE_NODES`); they only need to bring the iterate near
     the root.
 
-    Returns (θf, outputs, g): the outputs of `_load_balance` at the solution (the other
-    rim integrals extrapolated to it, the lateral ones evaluated there), and g at the last
-    evaluation.
+    Returns (θf, (rim, lateral), g): the outputs of `_load_balance` at the solution (the
+    other rim integrals, extrapolated to it), those of `_lateral_outputs` (evaluated
+    there), and g at the last evaluation.
     """
     wheel, soil, load, slip, options, slip_angle = params
 
@@ -524,11 +529,11 @@ def _secant_solve(params):
     theta_f = jnp.exp(x)
     converged = jnp.abs(g) <= _TOLERANCE
     solved = jnp.where(converged, jnp.exp(x - g / slope), theta_f)
-    lateral = () if slip_angle is None else lateral_integrals(solved, wheel, soil, slip, slip_angle, options)
-    return solved, (horizontal + dh * (solved - theta_f), torque + dt * (solved - theta_f), *lateral), g
+    rim = (horizontal + dh * (solved - theta_f), torque + dt * (solved - theta_f))
+    return solved, (rim, _lateral_outputs(solved, params)), g
 
 
-_entry_angle = implicit_root(_secant_solve, _load_balance)
+_entry_angle = implicit_root(_secant_solve, _load_balance, _lateral_outputs)
 
 
 class Contact(eqx.Module):
@@ -569,7 +574,7 @@ def solve_rolling(wheel: Wheel, soil: Soil, load, slip, options: Options = Optio
     `lateral_integrals` (with the wall's friction third under `wall_friction`), or None
     without a slip angle.
     """
-    theta_f, (horizontal, torque, *lateral), g = _entry_angle((wheel, soil, load, slip, options, slip_angle))
+    theta_f, ((horizontal, torque), lateral), g = _entry_angle((wheel, soil, load, slip, options, slip_angle))
     theta_r = options.theta_r
     converged = jnp.abs(g) <= _TOLERANCE
     sinks = (theta_f >= _AXLE * (1 - 1e-12)) & (g < 0)
