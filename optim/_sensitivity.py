@@ -45,24 +45,38 @@ def with_parameters(problem: DesignProblem, p) -> DesignProblem:
 
 @jit(static_argnames=("free", "active"))
 def _kkt_derivatives(problem, x_star, lam, scale, p, free, active):
-    free, active = list(free), list(active)
+    """dx_F/dp from the KKT system, and df*/dp (module docstring).
 
-    def lagrangian(x, lam_a, p):
+    The blocks take as few derivative passes as the system allows, which keeps the
+    program small to compile: ∇_FF L and ∂(∇_F L)/∂p = (∂(∇_p L)/∂x_F)ᵀ (mixed partials
+    commute) are the forward derivative, one tangent for each free variable rather than one
+    for each parameter, of the reverse-mode gradient in (x, p); ∂(∇_F L)/∂λ_A = ∇_F g_Aᵀ
+    and ∂g_A/∂λ_A = 0, since L is linear in λ; ∇g_A in (x, p) comes from the same reverse
+    pass as ∇L (batched over the rows L, g_A)."""
+    free_at, active_at = jnp.array(free, dtype=int), jnp.array(active, dtype=int)
+
+    def values(x, p):
         f, g, _ = evaluate_design(with_parameters(problem, p), x)
-        return -f / scale + jnp.dot(lam_a, g[jnp.array(active, dtype=int)]) if active else -f / scale
+        g_a = g[active_at]
+        lagrangian = -f / scale + jnp.dot(lam, g_a) if active else -f / scale
+        return jnp.concatenate([lagrangian[None], g_a])
 
-    def residual(x_f, lam_a, p):
-        x = x_star.at[jnp.array(free, dtype=int)].set(x_f)
-        stationarity = jax.grad(lagrangian)(x, lam_a, p)[jnp.array(free, dtype=int)]
-        _, g, _ = evaluate_design(with_parameters(problem, p), x)
-        return jnp.concatenate([stationarity, g[jnp.array(active, dtype=int)]])
+    def gradients(x_f):
+        # (∇L, ∇g_A) in x and in p: one reverse pass, batched over the 1 + |A| rows.
+        return jax.jacrev(values, argnums=(0, 1))(x_star.at[free_at].set(x_f), p)
 
-    x_f = x_star[jnp.array(free, dtype=int)]
-    j_z = jnp.concatenate(jax.jacfwd(residual, argnums=(0, 1))(x_f, lam, p), axis=1)
-    j_p = jax.jacfwd(residual, argnums=2)(x_f, lam, p)
+    # One tangent for each free variable; the gradients themselves (unbatched) the primal.
+    (g_x, g_p), (d_x, d_p) = jax.vmap(lambda t: jax.jvp(gradients, (x_star[free_at],), (t,)),
+                                      out_axes=(None, 0))(jnp.eye(len(free)))
+    hessian, mixed = d_x[:, 0, free_at].T, d_p[:, 0]        # rows: ∇_F L; columns: x_F, p
+    if active:
+        g_f = g_x[1:, free_at]
+        j_z = jnp.block([[hessian, g_f.T], [g_f, jnp.zeros((len(active), len(active)))]])
+        j_p = jnp.concatenate([mixed, g_p[1:]])
+    else:
+        j_z, j_p = hessian, mixed
     dz = -jnp.linalg.lstsq(j_z, j_p)[0]
-    d_objective = -scale * jax.grad(lagrangian, argnums=2)(x_star, lam, p)
-    return dz[: len(free)], d_objective
+    return dz[: len(free)], -scale * g_p[0]
 
 
 def design_sensitivity(problem: DesignProblem, result: DesignResult) -> dict:
