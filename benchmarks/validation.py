@@ -9,10 +9,11 @@ angles 0°, 15° and 30°; its header says where it comes from): the soil is fit
 straight runs (0°) only and predicts the 15° and 30° runs; then it is fitted to every
 run. Each soil's predictions of every row, and their errors by slip angle, are written to
 docs/NAME.md with the figures and fitted soils in docs/NAME/ (NAME `validation` unless
-`--name` gives another; replaced whole at each run). `--set` chooses options and laws (`diffwheel predict --set`), so that the
-validation of a new law is this command with the law's key. Rows whose operating state
-the model cannot pose (a skidding wheel, a slip angle outside the registry's range) are
-skipped and counted, as `predict` does.
+`--name` gives another; replaced at each run, but for a passage written by hand between
+`KEPT_BEGIN` and `KEPT_END`, which is kept). `--set` chooses options and laws
+(`diffwheel predict --set`), so that the validation of a new law is this command with the
+law's key. Rows whose operating state the model cannot pose (a slip angle or slip outside
+the registry's range) are skipped and counted, as `predict` does.
 """
 
 from __future__ import annotations
@@ -259,8 +260,33 @@ def markdown(results: dict, name: str = "validation") -> str:
     return "\n".join(lines)
 
 
+# A passage of NAME.md written by hand (a summary over several runs, say) between these two
+# lines is carried over into the file a run writes, after its first paragraph: a rerun
+# replaces what it generated, not what a person wrote.
+KEPT_BEGIN = "<!-- written by hand: benchmarks/validation.py keeps this passage -->"
+KEPT_END = "<!-- end of the passage written by hand -->"
+
+
+def with_kept_passage(new: str, old: str | None) -> str:
+    """`new` (the markdown a run generated) with the hand-written passage of `old` (the
+    file it replaces, None if there is none) after its heading and first paragraph.
+    `ValueError` if `old` opens a passage it does not close (or closes one it did not open)."""
+    if old is None or (KEPT_BEGIN not in old and KEPT_END not in old):
+        return new
+    start, end = old.find(KEPT_BEGIN), old.find(KEPT_END)
+    if start < 0 or end < start or old.count(KEPT_BEGIN) != 1 or old.count(KEPT_END) != 1:
+        raise ValueError(f"the hand-written passage must open once with {KEPT_BEGIN!r} and then close once with "
+                         f"{KEPT_END!r}")
+    passage = old[start:end + len(KEPT_END)]
+    heading, paragraph, rest = new.split("\n\n", 2)
+    return "\n\n".join((heading, paragraph, passage, rest))
+
+
 def write(results: dict, docs: Path, name: str = "validation") -> None:
-    """docs/NAME.md and docs/NAME/ (figures, soils, results.json)."""
+    """docs/NAME.md and docs/NAME/ (figures, soils, results.json); a hand-written passage of
+    an existing NAME.md is kept (`with_kept_passage`)."""
+    target = docs / f"{name}.md"
+    markdown_text = with_kept_passage(markdown(results, name), target.read_text() if target.exists() else None)
     folder = docs / name
     folder.mkdir(parents=True, exist_ok=True)
     objects = results["objects"]
@@ -270,7 +296,7 @@ def write(results: dict, docs: Path, name: str = "validation") -> None:
     dw.write_text(folder / "all.toml", objects["fit_all"].soil_toml())
     plain = {k: v for k, v in results.items() if k != "objects"}
     dw.write_text(folder / "results.json", json.dumps(plain, indent=2, default=float) + "\n")
-    dw.write_text(docs / f"{name}.md", markdown(results, name))
+    dw.write_text(target, markdown_text)
 
 
 def main(argv=None) -> int:
