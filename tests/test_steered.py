@@ -245,6 +245,27 @@ def test_lateral_outputs_odd_and_the_others_even_in_the_slip_angle(law):
 
 
 @pytest.mark.parametrize("law", CASES)
+def test_no_side_force_at_zero_slip_angle_locked_wheels_included(law):
+    """β_s = 0: F_y and M_z are 0 exactly, a locked wheel's too (its lateral modulus
+    K_lat(1 + i) is 0, and nothing is sheared sideways), and every output is the
+    reference's within 1e-8, at locked, skidding and driven slips (a nearly locked wheel's
+    thin layer of mobilisation is the coarse rule's case, `_layer`)."""
+    rng = np.random.default_rng(2620)
+    slips = np.array([-1.0, -1.0, -1.0, -0.6, -0.3, 0.0, 0.3, 0.8])
+    rows = np.array([[rng.uniform(*RANGES[k]) if k in RANGES else 0.0 for k in INPUTS] for _ in slips])
+    rows[:, INPUTS.index("slip")] = slips
+    rows[:, INPUTS.index("load")] = rng.uniform(10.0, 40.0, len(slips))
+    got, status = model_batch(rows, law)
+    assert (status == 0).all()
+    lateral = [OUTPUTS.index("lateral_force"), OUTPUTS.index("aligning_moment")]
+    assert np.all(got[:, lateral] == 0.0), got[:, lateral]
+    want = np.array([_reference(row, law) for row in rows])
+    floor = np.array([_scale(row) for row in rows]) * 1e-8
+    error = np.abs(got - want) / np.maximum(np.abs(want), floor)
+    assert error.max() <= 1e-8, (np.unravel_index(error.argmax(), error.shape), error.max())
+
+
+@pytest.mark.parametrize("law", CASES)
 def test_continuous_and_differentiable_through_zero_slip(law):
     """Across i = 0 (driven to skidding) every output and its derivative in the slip meet:
     values at ±1e-9 within 1e-7 relative, one-sided slopes at ±1e-6 within 1e-4."""

@@ -159,14 +159,16 @@ class ShearLaw(eqx.Module):
         sheared backwards, a wheel yawed the other way sideways).
 
         A modulus 0 gives the law's limit at large displacement (1 for Janosi–Hanamoto,
-        K_r for Wong's hump) at any j ≠ 0: the limit K → 0 of a locked wheel, whose
+        K_r for Wong's hump) at any j ≠ 0, and 0 at j = 0 (nothing sheared: a locked
+        wheel at β_s = 0 has no lateral shear): the limit K → 0 of a locked wheel, whose
         displacements are written j/(1 + i) with the modulus K·(1 + i)
         (`_stress.shear_displacements`); its derivatives there are that limit's. Equals
         `mobilised` bit for bit for j >= 0 and K > 0 (Janosi–Hanamoto).
         """
         positive = modulus > 0
         fraction = self.mobilised(jnp.abs(displacement), jnp.where(positive, modulus, 1.0), soil)
-        fraction = jnp.where(positive, fraction, self.mobilised(jnp.full_like(fraction, _FAR), 1.0, soil))
+        limit = jnp.where(displacement == 0, 0.0, self.mobilised(jnp.full_like(fraction, _FAR), 1.0, soil))
+        fraction = jnp.where(positive, fraction, limit)
         return jnp.where(displacement < 0, -fraction, fraction)
 
 
