@@ -267,26 +267,39 @@ KEPT_BEGIN = "<!-- written by hand: benchmarks/validation.py keeps this passage 
 KEPT_END = "<!-- end of the passage written by hand -->"
 
 
-def with_kept_passage(new: str, old: str | None) -> str:
-    """`new` (the markdown a run generated) with the hand-written passage of `old` (the
-    file it replaces, None if there is none) after its heading and first paragraph.
-    `ValueError` if `old` opens a passage it does not close (or closes one it did not open)."""
+def kept_passage(old: str | None) -> str | None:
+    """The hand-written passage of `old` (a NAME.md; None if there is none), markers
+    included, or None. `ValueError` if `old` opens a passage it does not close (or closes
+    one it did not open)."""
     if old is None or (KEPT_BEGIN not in old and KEPT_END not in old):
-        return new
+        return None
     start, end = old.find(KEPT_BEGIN), old.find(KEPT_END)
     if start < 0 or end < start or old.count(KEPT_BEGIN) != 1 or old.count(KEPT_END) != 1:
         raise ValueError(f"the hand-written passage must open once with {KEPT_BEGIN!r} and then close once with "
                          f"{KEPT_END!r}")
-    passage = old[start:end + len(KEPT_END)]
+    return old[start:end + len(KEPT_END)]
+
+
+def with_kept_passage(new: str, old: str | None) -> str:
+    """`new` (the markdown a run generated) with the hand-written passage of `old` (the
+    file it replaces, `kept_passage`) after its heading and first paragraph."""
+    passage = kept_passage(old)
+    if passage is None:
+        return new
     heading, paragraph, rest = new.split("\n\n", 2)
     return "\n\n".join((heading, paragraph, passage, rest))
+
+
+def _existing(docs: Path, name: str) -> str | None:
+    target = docs / f"{name}.md"
+    return target.read_text() if target.exists() else None
 
 
 def write(results: dict, docs: Path, name: str = "validation") -> None:
     """docs/NAME.md and docs/NAME/ (figures, soils, results.json); a hand-written passage of
     an existing NAME.md is kept (`with_kept_passage`)."""
     target = docs / f"{name}.md"
-    markdown_text = with_kept_passage(markdown(results, name), target.read_text() if target.exists() else None)
+    markdown_text = with_kept_passage(markdown(results, name), _existing(docs, name))
     folder = docs / name
     folder.mkdir(parents=True, exist_ok=True)
     objects = results["objects"]
@@ -313,6 +326,11 @@ def main(argv=None) -> int:
     for text in args.settings:
         key, _, value = text.partition("=")
         settings[key.strip()] = parse_setting(key.strip(), value.strip())
+    try:   # a passage that would be lost is refused before the fits, not after them
+        kept_passage(_existing(args.docs, args.name))
+    except ValueError as error:
+        print(f"validation.py: {args.docs / (args.name + '.md')}: {error}", file=sys.stderr)
+        return 2
     results = run(settings, _keys(args.straight_keys), _keys(args.all_keys), args.starts)
     write(results, args.docs, args.name)
     for which in ("fit_straight", "fit_all"):

@@ -8,15 +8,20 @@ import pytest
 SCRIPT = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "run.py"
 
 
+def _script(path: pathlib.Path):
+    """A benchmarks/ script as a module, without running its main."""
+    spec = importlib.util.spec_from_file_location(f"benchmarks_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture(scope="module")
 def run():
     # The script sets XLA_FLAGS on import if unset; keep that out of the other tests' children.
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("XLA_FLAGS", "")
-        spec = importlib.util.spec_from_file_location("benchmarks_run", SCRIPT)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    return module
+        return _script(SCRIPT)
 
 
 def test_a_quick_run_never_writes_the_tracked_results(run):
@@ -37,11 +42,7 @@ def test_the_quick_results_file_is_git_ignored(run):
 
 @pytest.fixture(scope="module")
 def validation():
-    path = SCRIPT.parent / "validation.py"
-    spec = importlib.util.spec_from_file_location("benchmarks_validation", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _script(SCRIPT.parent / "validation.py")
 
 
 def test_a_validation_rerun_keeps_the_hand_written_passage_and_nothing_else(validation):
