@@ -49,21 +49,20 @@ def _keys(text: str) -> tuple:
     return tuple(k.strip() for k in text.split(",") if k.strip())
 
 
-# A slip angle's rows split by how the wheel turns: driven (i >= 0) and skidding (i < 0).
+# A slip angle's label and its driven or skidding part (`Prediction.groups`' "parts").
 SPLIT = "|"
 
 
 def _errors_by_group(prediction) -> dict:
     """`{label: {output: errors}}` with "all" for every row, then each slip angle, and
-    under "ANGLE|driven" and "ANGLE|skidding" its rows split where it has both."""
+    under "ANGLE|driven" and "ANGLE|skidding" its rows split where it has both (the
+    groups and parts of `dw.predict`)."""
     out = {"all": prediction.errors}
-    slip = prediction.data.inputs["slip"]
-    for label, rows in dw.slip_angle_groups(prediction.data):
-        out[f"{label:g}"] = {k: e for k, e in prediction.errors_over(rows).items() if e["rows"]}
-        driven = slip[rows] >= 0
-        if driven.any() and not driven.all():
-            for name, part in (("driven", rows[driven]), ("skidding", rows[~driven])):
-                out[f"{label:g}{SPLIT}{name}"] = {k: e for k, e in prediction.errors_over(part).items() if e["rows"]}
+    for group in prediction.groups:
+        label = f"{group['slip_angle_deg']:g}"
+        out[label] = {k: e for k, e in group["errors"].items() if e["rows"]}
+        for part in group["parts"]:
+            out[f"{label}{SPLIT}{part['wheel']}"] = {k: e for k, e in part["errors"].items() if e["rows"]}
     return out
 
 

@@ -146,6 +146,31 @@ def test_errors_are_the_stated_measures(prediction):
         assert g["rows"] == len(subset)
         assert g["errors"]["lateral_force"]["mean_abs_normalised"] == pytest.approx(
             measures(subset, "lateral_force")["mean_abs_normalised"], rel=1e-12)
+        # Each angle of the series has driven and skidding rows: both parts, by the slip's sign.
+        assert [p["wheel"] for p in g["parts"]] == ["driven", "skidding"]
+        for p in g["parts"]:
+            part = [r for r in subset if (r["inputs"]["slip"] >= 0) == (p["wheel"] == "driven")]
+            assert p["rows"] == len(part) > 0
+            for key, got in p["errors"].items():
+                for name, value in measures(part, key).items():
+                    assert got[name] == pytest.approx(value, rel=1e-12), (g["slip_angle_deg"], p["wheel"], key, name)
+    assert sum(p["rows"] for g in answer["groups"] for p in g["parts"]) == len(answer["rows"])
+
+
+def test_a_group_of_one_kind_of_wheel_is_not_split():
+    """A slip angle whose rows are all driven (or all skidding) has no parts; the text
+    and the report show the parts only where there are some."""
+    columns = {"diameter": [0.116] * 4, "width": [0.05] * 4, "load": [20.0] * 4, "slip": [0.2, 0.5, -0.3, -0.6],
+               "slip_angle_deg": [0.0, 0.0, 15.0, 15.0], "drawbar_pull": [1.0, 2.0, -5.0, -9.0]}
+    result = dw.predict(from_columns(columns), "lunar-nominal")
+    assert [g["slip_angle_deg"] for g in result.groups] == [0.0, 15.0]
+    assert [g["parts"] for g in result.groups] == [[], []]
+    assert "driven (i ≥ 0)" not in result.table() and "skidding (i < 0)" not in result.report(figure=None)
+    mixed = dw.predict(from_columns({**{k: v[:3] for k, v in columns.items()}, "slip_angle_deg": [0.0] * 3}),
+                       "lunar-nominal")
+    assert [p["wheel"] for p in mixed.groups[0]["parts"]] == ["driven", "skidding"]
+    assert "    skidding (i < 0) (1 rows)" in mixed.table()
+    assert "drawbar_pull, β_s 0°, skidding (i < 0) | 1 |" in mixed.report(figure=None)
 
 
 def test_out_writes_the_report_figure_and_never_replaces_without_overwrite(fitted_soil, tmp_path, capsys):

@@ -92,6 +92,23 @@ def _group_name(label) -> str:
     return "straight" if label is None else f"β_s {label:g}°"
 
 
+# How a wheel turns, by the sign of its slip: driven (i >= 0, it turns at least as fast as
+# it travels) or skidding (i < 0, braked or locked); the two are compared apart because the
+# model's laws for them differ (docs/model.md, "Skid").
+WHEEL_STATES = (("driven", "i ≥ 0", lambda slip: slip >= 0.0), ("skidding", "i < 0", lambda slip: slip < 0.0))
+
+
+def _parts(data: TestData, rows) -> list:
+    """`[(state, rows)]`: `rows` split by `WHEEL_STATES` where they hold both; [] otherwise."""
+    slip = data.inputs["slip"][rows]
+    parts = [(name, rows[test(slip)]) for name, _, test in WHEEL_STATES]
+    return parts if all(part.size for _, part in parts) else []
+
+
+def _part_name(state: str) -> str:
+    return f"{state} ({dict((n, s) for n, s, _ in WHEEL_STATES)[state]})"
+
+
 def _resolve(soil, settings: dict | None):
     """(soil, options, inputs with sources) from a preset name, a soil TOML file, a `Soil`
     or a `FitResult` (its soil and options), with `settings` (`--set` keys) over them."""
@@ -176,8 +193,10 @@ class Prediction:
       its default), NaN where the status is not 0; `status`: `(rows,)` (`Status`).
     - `errors`: `{output: {rows, rms, mean_error, mean_abs, mean_abs_normalised,
       max_abs}}` over every row where the output was measured and the model solved;
-      `groups`: `[{"slip_angle_deg": label or None, "rows": n, "errors": {...}}]` the
-      same by nominal slip angle (`slip_angle_groups`).
+      `groups`: `[{"slip_angle_deg": label or None, "rows": n, "errors": {...}, "parts": [...]}]`
+      the same by nominal slip angle (`slip_angle_groups`), and in `parts`, where a slip
+      angle has both, its driven (i ≥ 0) and skidding (i < 0) rows apart:
+      `[{"wheel": "driven" or "skidding", "rows": n, "errors": {...}}]`.
     - `soil`, `options`, `inputs`: the model's inputs, every value with its source.
     """
 
@@ -254,11 +273,15 @@ class Prediction:
             lines.append(f"{k:<{width}}  {e['rows']:>3} rows  RMS {e['rms']:<9.4g} {unit:<4} mean |error| "
                          f"{e['mean_abs']:<9.4g} {unit:<4} = {e['mean_abs_normalised']:7.2%} of the "
                          f"{NORMALISERS[OUTPUT_QUANTITIES[k].unit]}  (bias {e['mean_error']:+.3g} {unit})")
-        if len(self.groups) > 1:
-            lines.append("mean |error| / scale by slip angle:")
+        def shown(errors):
+            return ", ".join(f"{k} {e['mean_abs_normalised']:.2%}" for k, e in errors.items() if e["rows"]) or "no row solved"
+
+        split = any(g["parts"] for g in self.groups)
+        if len(self.groups) > 1 or split:
+            lines.append("mean |error| / scale by slip angle" + (", and by driven and skidding rows:" if split else ":"))
             for g in self.groups:
-                shown = ", ".join(f"{k} {e['mean_abs_normalised']:.2%}" for k, e in g["errors"].items() if e["rows"])
-                lines.append(f"  {_group_name(g['slip_angle_deg'])} ({g['rows']} rows): {shown or 'no row solved'}")
+                lines.append(f"  {_group_name(g['slip_angle_deg'])} ({g['rows']} rows): {shown(g['errors'])}")
+                lines += [f"    {_part_name(p['wheel'])} ({p['rows']} rows): {shown(p['errors'])}" for p in g["parts"]]
         return "\n".join(lines)
 
     def report(self, figure: str | None = FIGURE) -> str:
@@ -284,10 +307,18 @@ class Prediction:
                 "the model solved; the last column divides each row's |error| by that row's load (a force), "
                 "radius (a sinkage) or load × radius (a moment).", "", *head]
         out += [row(k, e) for k, e in self.errors.items()]
-        if len(self.groups) > 1:
-            out += ["", "## By slip angle", "", *head]
+        split = any(g["parts"] for g in self.groups)
+        if len(self.groups) > 1 or split:
+            out += ["", "## By slip angle, and by driven and skidding rows" if split else "## By slip angle", ""]
+            if split:
+                out += ["Each slip angle's rows, then, where it has both, its driven (i ≥ 0) and skidding (i < 0) "
+                        "rows apart: the model's laws for the two differ (docs/model.md, \"Skid\").", ""]
+            out += head
             for g in self.groups:
-                out += [row(k, e, f"{k}, {_group_name(g['slip_angle_deg'])}") for k, e in g["errors"].items()]
+                name = _group_name(g["slip_angle_deg"])
+                out += [row(k, e, f"{k}, {name}") for k, e in g["errors"].items()]
+                for p in g["parts"]:
+                    out += [row(k, e, f"{k}, {name}, {_part_name(p['wheel'])}") for k, e in p["errors"].items()]
         out += ["", "## Inputs", "", f"Soil and options, by source: {describe_inputs(self.inputs)}."]
         if figure:
             out += ["", f"![measured against predicted]({figure})", "",
@@ -397,7 +428,9 @@ def predict(data, soil, *, settings: dict | None = None) -> Prediction:
     predicted = np.stack([out[k] for k in MEASURED_OUTPUTS], axis=1)
     every = np.arange(table.rows)
     overall = {k: e for k, e in _errors_over(table, predicted, status, every).items() if e["rows"]}
-    groups = [{"slip_angle_deg": label, "rows": int(rows.size),
-               "errors": _errors_over(table, predicted, status, rows)} for label, rows in slip_angle_groups(table)]
+    groups = [{"slip_angle_deg": label, "rows": int(rows.size), "errors": _errors_over(table, predicted, status, rows),
+               "parts": [{"wheel": state, "rows": int(part.size), "errors": _errors_over(table, predicted, status, part)}
+                         for state, part in _parts(table, rows)]}
+              for label, rows in slip_angle_groups(table)]
     return Prediction(data=table, predicted=predicted, outputs={k: np.asarray(v) for k, v in out.items() if k != "status"},
                       status=status, errors=overall, groups=groups, soil=built_soil, options=options, inputs=inputs)

@@ -854,7 +854,8 @@ def build_parser() -> argparse.ArgumentParser:
                 f"{', '.join(data_files()) or 'none'}); each row's operating point is evaluated with the soil and "
                 "options, in one compiled program, and each measured output's error is reported: RMS, bias, "
                 "mean |error| and mean |error| over each row's load (forces), radius (sinkage) or load x radius "
-                "(moments), overall and per slip angle. Rows whose slip or slip angle the model cannot pose are "
+                "(moments), overall, per slip angle and, within a slip angle, for its driven (i >= 0) and skidding (i < 0) "
+                "rows apart. Rows whose slip or slip angle the model cannot pose are "
                 "skipped and counted (on stderr).")
     p.add_argument("data", metavar="DATA.csv", help="the measured test series (CSV with a header row), or a shipped "
                                                     "series' name")
