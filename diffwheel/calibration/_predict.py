@@ -105,6 +105,11 @@ def _parts(data: TestData, rows) -> list:
     return parts if all(part.size for _, part in parts) else []
 
 
+def _breakdown(angles: bool, split: bool) -> str:
+    """How the errors are broken down: by slip angle, and/or driven and skidding apart."""
+    return " and ".join((["by slip angle"] if angles else []) + (["by driven and skidding rows"] if split else []))
+
+
 def _part_name(state: str) -> str:
     return f"{state} ({dict((n, s) for n, s, _ in WHEEL_STATES)[state]})"
 
@@ -278,7 +283,7 @@ class Prediction:
 
         split = any(g["parts"] for g in self.groups)
         if len(self.groups) > 1 or split:
-            lines.append("mean |error| / scale by slip angle" + (", and by driven and skidding rows:" if split else ":"))
+            lines.append(f"mean |error| / scale {_breakdown(len(self.groups) > 1, split)}:")
             for g in self.groups:
                 lines.append(f"  {_group_name(g['slip_angle_deg'])} ({g['rows']} rows): {shown(g['errors'])}")
                 lines += [f"    {_part_name(p['wheel'])} ({p['rows']} rows): {shown(p['errors'])}" for p in g["parts"]]
@@ -309,10 +314,10 @@ class Prediction:
         out += [row(k, e) for k, e in self.errors.items()]
         split = any(g["parts"] for g in self.groups)
         if len(self.groups) > 1 or split:
-            out += ["", "## By slip angle, and by driven and skidding rows" if split else "## By slip angle", ""]
+            out += ["", f"## {_breakdown(len(self.groups) > 1, split).capitalize()}", ""]
             if split:
-                out += ["Each slip angle's rows, then, where it has both, its driven (i ≥ 0) and skidding (i < 0) "
-                        "rows apart: the model's laws for the two differ (docs/model.md, \"Skid\").", ""]
+                out += ["Each group's rows, then, where it has both, its driven (i ≥ 0) and skidding (i < 0) rows "
+                        "apart: the model's laws for the two differ (docs/model.md, \"Skid\").", ""]
             out += head
             for g in self.groups:
                 name = _group_name(g["slip_angle_deg"])
