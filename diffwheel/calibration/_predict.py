@@ -110,8 +110,11 @@ def _breakdown(angles: bool, split: bool) -> str:
     return " and ".join((["by slip angle"] if angles else []) + (["by driven and skidding rows"] if split else []))
 
 
+_SLIP_SIGNS = {name: sign for name, sign, _ in WHEEL_STATES}
+
+
 def _part_name(state: str) -> str:
-    return f"{state} ({dict((n, s) for n, s, _ in WHEEL_STATES)[state]})"
+    return f"{state} ({_SLIP_SIGNS[state]})"
 
 
 def _resolve(soil, settings: dict | None):
