@@ -3,7 +3,7 @@ included), and importing diffwheel leaves the user's JAX compilation cache alone
 switching float64 on, as the README says."""
 
 import ast
-import concurrent.futures
+import json
 import os
 import pathlib
 import subprocess
@@ -90,17 +90,30 @@ def test_the_import_contracts_hold():
     assert "0 broken" in done.stdout
 
 
-def _imports_alone(module: str) -> tuple:
-    done = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True,
-                          env={**os.environ, "DIFFWHEEL_CACHE_DIR": ""})
-    return module, done.returncode, done.stderr[-1000:]
+# In one interpreter, each module imported with none of the package's modules loaded (the
+# third-party ones stay: an import knot is the package's own, and an interpreter a module
+# would cost the suite a minute).
+_IMPORT_EACH_ALONE = """
+import importlib, json, sys, traceback
+failed = {}
+for module in sys.argv[1:]:
+    for loaded in [m for m in sys.modules if m.split(".")[0] in ("diffwheel", "optim")]:
+        del sys.modules[loaded]
+    try:
+        importlib.import_module(module)
+    except BaseException:
+        failed[module] = traceback.format_exc()[-1000:]
+print(json.dumps(failed))
+"""
 
 
-def test_every_module_imports_alone_in_a_fresh_interpreter():
+def test_every_module_imports_alone():
     modules = [m for m in _modules() if not m.endswith("__main__")]
-    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
-        failed = [(m, err) for m, code, err in pool.map(_imports_alone, modules) if code != 0]
-    assert not failed, failed
+    done = subprocess.run([sys.executable, "-c", _IMPORT_EACH_ALONE, *modules], capture_output=True, text=True,
+                          env={**os.environ, "DIFFWHEEL_CACHE_DIR": ""})
+    assert done.returncode == 0, done.stderr[-2000:]
+    failed = json.loads(done.stdout.splitlines()[-1])
+    assert len(modules) > 40 and not failed, failed
 
 
 def _run(code: str, cache: pathlib.Path) -> str:
