@@ -173,7 +173,9 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
     τ_s = strength(σ/(1 + ε))·mobilised(j_s) the shear stress on that surface, and
     (1 + ε)²·τ_s in T (lever r_s).
 
-    `nodes` overrides `options.nodes` (the solve's first steps use a coarser rule).
+    `nodes` overrides `options.nodes` (the solve's first steps use a coarser rule; under a
+    lateral shear law that follows each rim point's path, that path is then integrated
+    without its graded panels, `path_mobilisation`).
 
     A skidding wheel (i < 0) shears with the displacement of `shear_displacements`, odd
     in j (`ShearLaw.signed_mobilised`). `slip_angle` β_s (rad) is given when the lateral
@@ -183,6 +185,7 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
 
     **Returns:** `(vertical, horizontal, torque)`.
     """
+    graded = nodes is None
     nodes = options.nodes if nodes is None else nodes
     theta_m = max_stress_angle(theta_f, slip, soil)
     theta, weight = rim_nodes(theta_f, theta_m, options.theta_r, nodes)
@@ -204,11 +207,11 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
         else:
             # The lateral shear law's τ_x on the surface r_s, normal stress σ/(1 + ε).
             tau = (1.0 + relative) * _longitudinal_shear(theta, theta_f, sigma / (1.0 + relative), j, wheel, soil,
-                                                         slip, options, slip_angle, 1.0 + relative)
+                                                         slip, options, slip_angle, 1.0 + relative, graded)
         tau_torque = tau + tau * relative
     else:
         j = shear_displacements(theta, theta_f, slip, wheel.radius)
-        tau = _longitudinal_shear(theta, theta_f, sigma, j, wheel, soil, slip, options, slip_angle)
+        tau = _longitudinal_shear(theta, theta_f, sigma, j, wheel, soil, slip, options, slip_angle, graded=graded)
         tau_torque = tau
     rb = wheel.radius * wheel.width
     vertical = rb * jnp.sum(weight * (sigma * cos + tau * sin))
@@ -218,10 +221,10 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
 
 
 def _longitudinal_shear(theta, theta_f, sigma, j, wheel: Wheel, soil: Soil, slip, options: Options, slip_angle,
-                        tip_ratio=None):
+                        tip_ratio=None, graded: bool = True):
     """τ_x at the rim nodes from the (skid-scaled) longitudinal displacement j: the shear
     law's on its own, or the lateral shear law's τ_x at slip angle `slip_angle` (on the
-    shear surface r_s = `tip_ratio`·r of a grousered rim)."""
+    shear surface r_s = `tip_ratio`·r of a grousered rim); `graded` as `_rim_path`."""
     scale = skid_scale(slip)
     if slip_angle is None:
         return options.shear.strength(sigma, soil) * options.shear.signed_mobilised(j, soil.K * scale, soil)
@@ -229,13 +232,13 @@ def _longitudinal_shear(theta, theta_f, sigma, j, wheel: Wheel, soil: Soil, slip
     j_y = lateral_shear_displacement(theta, theta_f, slip, wheel.radius, tan_beta)
     return options.lateral_shear.stresses(options.shear, sigma, j, j_y, soil, soil.K * scale, soil.K_lateral * scale,
                                           _rim_path(theta, theta_f, slip, wheel.radius, tan_beta, tip_ratio,
-                                                    options))[0]
+                                                    options, graded))[0]
 
 
-def _rim_path(theta, theta_f, slip, radius, tan_beta, tip_ratio, options: Options):
+def _rim_path(theta, theta_f, slip, radius, tan_beta, tip_ratio, options: Options, graded: bool = True):
     """The lateral shear law's `path` argument (`LateralShearLaw.stresses`): modulus ↦ the
     mobilised fraction along each rim point's path at the nodes `theta`, where the law
-    follows it, else None."""
+    follows it, else None; `graded` as `path_mobilisation`."""
     if not options.lateral_shear.follows_path:
         return None
 
@@ -244,7 +247,7 @@ def _rim_path(theta, theta_f, slip, radius, tan_beta, tip_ratio, options: Option
 
     # Where the panels are graded is a numerical choice, not a function of the inputs.
     reversal = jax.lax.stop_gradient(velocity_reversal(slip, tip_ratio))
-    return functools.partial(path_mobilisation, theta, theta_f, velocity, reversal)
+    return functools.partial(path_mobilisation, theta, theta_f, velocity, reversal, graded=graded)
 
 
 def _surface_displacement(theta, theta_f, wheel: Wheel, slip, relative):

@@ -117,12 +117,15 @@ def _lagrange_moments_jvp(primals, tangents):
     return a, _apply(c, dm - shift)
 
 
-def path_mobilisation(theta, theta_f, velocity, reversal, modulus):
+def path_mobilisation(theta, theta_f, velocity, reversal, modulus, graded: bool = True):
     """The mobilised fraction M = (M_along, M_side) at the rim angles `theta` (rad, the
     layout of `_contact.rim_nodes`: front nodes from θf towards θm, then rear nodes from θr
     towards θm), for a rim point entering at `theta_f` and sliding with `velocity(θ)` →
     `(u_along, u_side)` (m/rad), whose along-rim part reverses at ±`reversal` (rad); the
-    modulus K (m, >= 0) of the slid distance.
+    modulus K (m, >= 0) of the slid distance. `graded=False` leaves out the panels graded
+    towards ±θ*: M is then only as accurate as the rim's panels make it (at the coarse
+    rule's nodes, within 4e-4 of the graded M near a reversal), which is all the solve's
+    coarse steps need, at a third of the panels.
 
     **Returns:** `(M_along, M_side)`, each of `theta`'s shape.
     """
@@ -135,6 +138,8 @@ def path_mobilisation(theta, theta_f, velocity, reversal, modulus):
     # falling sequence; those outside the contact end on its ends (panels of length 0).
     extra = jnp.clip(jnp.concatenate([jnp.maximum(_graded_edges(reversal, theta), 0.0),
                                       jnp.minimum(_graded_edges(-reversal, theta), 0.0)]), lowest, theta_f)
+    if not graded:
+        extra = extra[:0]
     rim = theta[order]
     # The two falling sequences merged by rank (a merge, not a sort): each element's place
     # is its own index plus the number of the other's elements before it.
