@@ -90,9 +90,9 @@ def test_the_import_contracts_hold():
     assert "0 broken" in done.stdout
 
 
-# In one interpreter, each module imported with none of the package's modules loaded (the
-# third-party ones stay: an import knot is the package's own, and an interpreter a module
-# would cost the suite a minute).
+# In one interpreter, each module imported with none of the package's modules loaded. The
+# third-party ones stay loaded: an import knot is the package's own, and JAX then starts
+# once, not once a module.
 _IMPORT_EACH_ALONE = """
 import importlib, json, sys, traceback
 failed = {}
