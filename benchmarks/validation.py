@@ -27,6 +27,7 @@ from pathlib import Path
 
 import diffwheel as dw
 from diffwheel.calibration._data import skip_reasons
+from diffwheel.calibration._fit_inputs import fit_keys
 from diffwheel.model._settings import parse_setting
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,10 +44,6 @@ ALL_KEYS = ("n", "kphi", "c", "phi_deg", "K", "K_lateral")
 # The issue's acceptance: mean |error| of the predicted forces within this share of the load.
 CHECK = 0.05
 STARTS = 16
-
-
-def _keys(text: str) -> tuple:
-    return tuple(k.strip() for k in text.split(",") if k.strip())
 
 
 # A slip angle's label and its driven or skidding part (`Prediction.groups`' "parts").
@@ -322,15 +319,22 @@ def main(argv=None) -> int:
     parser.add_argument("--name", default="validation", help="NAME.md and NAME/ (default validation)")
     args = parser.parse_args(argv)
     settings = {}
-    for text in args.settings:
-        key, _, value = text.partition("=")
-        settings[key.strip()] = parse_setting(key.strip(), value.strip())
+    try:
+        for text in args.settings:
+            key, _, value = text.partition("=")
+            settings[key.strip()] = parse_setting(key.strip(), value.strip())
+        # A misspelt key or law stops the script here, before its fits.
+        dw.build_inputs(settings)
+        straight_keys, all_keys = fit_keys(args.straight_keys, "--straight-keys"), fit_keys(args.all_keys, "--all-keys")
+    except ValueError as error:
+        print(f"validation.py: {error}", file=sys.stderr)
+        return 2
     try:   # a passage that would be lost is refused before the fits, not after them
         kept_passage(_existing(args.docs, args.name))
     except ValueError as error:
         print(f"validation.py: {args.docs / (args.name + '.md')}: {error}", file=sys.stderr)
         return 2
-    results = run(settings, _keys(args.straight_keys), _keys(args.all_keys), args.starts)
+    results = run(settings, straight_keys, all_keys, args.starts)
     write(results, args.docs, args.name)
     for which in ("fit_straight", "fit_all"):
         print(f"{which}: " + "; ".join(f"{g}: " + ", ".join(f"{k} {e['mean_abs_normalised']:.1%}" for k, e in v.items())

@@ -416,3 +416,19 @@ def test_the_reader_takes_the_states_the_registry_allows(tmp_path, monkeypatch):
     monkeypatch.setitem(dw.BOUNDS, "slip_angle_deg", dw.Bound(-90.0, 90.0, False, True, "deg"))
     data = read_csv(path)
     assert data.rows == 2 and list(data.inputs["slip"]) == [-0.5, 0.2] and list(data.inputs["slip_angle_deg"]) == [-10, 10]
+
+
+@pytest.mark.parametrize("argv, named", [(["--all-keys", "n,phi"], "--all-keys: unknown key 'phi'"),
+                                         (["--straight-keys", "n,n"], "--straight-keys: n is given more than once"),
+                                         (["--set", "lateral_shear=dahlx"], "lateral_shear must be one of")])
+def test_the_validation_script_refuses_a_bad_key_before_its_fits(argv, named, tmp_path, capsys, monkeypatch):
+    script = _validation_script()
+
+    def no_fits(*args, **kwargs):
+        raise AssertionError("the fits started")
+
+    monkeypatch.setattr(script, "run", no_fits)
+    assert script.main([*argv, "--docs", str(tmp_path), "--name", "v"]) == 2
+    err = capsys.readouterr().err
+    assert named in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not any(tmp_path.iterdir())
