@@ -125,7 +125,7 @@ def path_mobilisation(theta, theta_f, velocity, reversal, modulus, graded: bool 
     modulus K (m, >= 0) of the slid distance. `graded=False` leaves out the panels graded
     towards ±θ*: M is then only as accurate as the rim's panels make it (at the coarse
     rule's nodes, within 4e-4 of the graded M near a reversal), which is all the solve's
-    coarse steps need, at a third of the panels.
+    coarse steps need.
 
     **Returns:** `(M_along, M_side)`, each of `theta`'s shape.
     """
@@ -136,10 +136,11 @@ def path_mobilisation(theta, theta_f, velocity, reversal, modulus, graded: bool 
     lowest = theta[half]                                          # the rear node nearest θr
     # The edges graded towards θ* (kept >= 0) and towards −θ* (kept <= 0), each falling, one
     # falling sequence; those outside the contact end on its ends (panels of length 0).
-    extra = jnp.clip(jnp.concatenate([jnp.maximum(_graded_edges(reversal, theta), 0.0),
-                                      jnp.minimum(_graded_edges(-reversal, theta), 0.0)]), lowest, theta_f)
-    if not graded:
-        extra = extra[:0]
+    if graded:
+        extra = jnp.clip(jnp.concatenate([jnp.maximum(_graded_edges(reversal, theta), 0.0),
+                                          jnp.minimum(_graded_edges(-reversal, theta), 0.0)]), lowest, theta_f)
+    else:
+        extra = jnp.zeros((0,), theta.dtype)
     rim = theta[order]
     # The two falling sequences merged by rank (a merge, not a sort): each element's place
     # is its own index plus the number of the other's elements before it.
