@@ -106,21 +106,19 @@ def _lagrange_moments(x, moments):
 @_lagrange_moments.defjvp
 def _lagrange_moments_jvp(primals, tangents):
     # a = V^(−T) m: da = V^(−T) (dm − dV^T a), (dV^T a)_k = Σ_j k x_j^(k−1) dx_j a_j; linear in
-    # the tangents with C and the powers fixed, and written as two contractions, whose
-    # transposes are contractions too (slices of the tangents would transpose to pads).
+    # the tangents with C fixed. dV^T a by reductions over j, V^(−T) by a contraction: no
+    # slice of a tangent, which would transpose to a pad of the whole array.
     x, moments = primals
     dx, dm = tangents
     c = _lagrange_coefficients(x)
     a = _apply(c, moments)
-    count = x.shape[-1]
-    powers, column = [jnp.zeros_like(x)], jnp.ones_like(x)             # k x^(k−1), by products
-    for k in range(1, count):
-        powers.append(k * column)
-        column = column * x
-    slopes = jnp.stack(powers, axis=-1)                                # [..., j, k]
+    power = dx * a
+    shift = [jnp.zeros_like(power[..., 0])]
+    for k in range(1, x.shape[-1]):
+        shift.append(k * jnp.sum(power, axis=-1))                     # x^(k−1) by products
+        power = power * x
     inverse = jnp.stack([jnp.stack(row, axis=-1) for row in c], axis=-2)   # C[..., j, k]
-    shift = jnp.einsum("...jk,...j->...k", slopes, dx * a)
-    return a, jnp.einsum("...jk,...k->...j", inverse, dm - shift)
+    return a, jnp.einsum("...jk,...k->...j", inverse, dm - jnp.stack(shift, axis=-1))
 
 
 def path_mobilisation(theta, theta_f, velocity, reversal, modulus, graded: bool = True):
