@@ -113,7 +113,7 @@ def _lagrange_moments_jvp(primals, tangents):
     c = _lagrange_coefficients(x)
     a = _apply(c, moments)
     power = dx * a
-    shift = [jnp.zeros_like(power[..., 0])]
+    shift = [jnp.zeros_like(x[..., 0])]
     for k in range(1, x.shape[-1]):
         shift.append(k * jnp.sum(power, axis=-1))                     # x^(k−1) by products
         power = power * x
