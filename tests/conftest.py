@@ -29,17 +29,34 @@ def pytest_unconfigure(config):
 
 
 def pytest_collection_modifyitems(config, items):
-    """Under pytest-xdist (`--dist loadgroup`, pyproject.toml): a test file's tests run on
-    one worker, so that its module fixtures (compiled programs) are made once; each notebook
-    is a group of its own, so that the notebooks spread over the workers. The notebooks,
-    the longest tests, go first, then the files that take minutes on one worker (each
-    compiles the mission or design programs several times), so that no worker is left
-    with one of them at the end."""
+    """Under pytest-xdist (`--dist loadgroup --no-loadscope-reorder`, pyproject.toml): a
+    test file's tests run on one worker, so that its module fixtures (compiled programs)
+    are made once; each notebook is a group of its own, so that the notebooks spread over
+    the workers. The groups are handed out in the order of the items, so the items are
+    sorted longest group first (`_LONGEST_FIRST`, by their times in a full run on one
+    worker each; the rest after them, more tests first): each worker then takes the next
+    group as it finishes one, and none is left at the end with a long one while the
+    other waits. (xdist's own order, more tests first, would leave the single-test
+    groups — a notebook, the mission front — to the end.)"""
+    counts = {}
     for item in items:
         notebook = item.module.__name__ == "test_notebooks"
-        item.add_marker(pytest.mark.xdist_group(item.nodeid if notebook else item.module.__name__))
-    items.sort(key=lambda item: (item.module.__name__ != "test_notebooks",
-                                 item.module.__name__ not in _MINUTES_ON_ONE_WORKER))
+        group = item.nodeid if notebook else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group))
+        counts[group] = counts.get(group, 0) + 1
+
+    def rank(item):
+        group = next(mark.args[0] for mark in item.iter_markers("xdist_group"))
+        name = item.callspec.id if item.module.__name__ == "test_notebooks" else group
+        known = _LONGEST_FIRST.index(name) if name in _LONGEST_FIRST else len(_LONGEST_FIRST)
+        return known, -counts[group], group
+
+    items.sort(key=rank)
 
 
-_MINUTES_ON_ONE_WORKER = {"test_readme", "test_rover", "test_front", "test_sensitivity", "test_predict"}
+# The groups that take a minute or more on one worker, longest first (a notebook by its
+# name): a hint for the order above, not a measurement; a group missing here only runs later.
+_LONGEST_FIRST = ("test_steered", "test_readme", "test_rover", "test_front", "test_fit", "test_rolling",
+                  "test_server", "test_predict", "test_optim", "07_rover_design", "05_calibrate_then_design",
+                  "test_sensitivity", "test_grousers", "08_validate_steered_wheel", "test_laws",
+                  "test_fit_properties", "02_design_with_gradients", "test_cluster")
