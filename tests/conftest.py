@@ -5,6 +5,7 @@ first process, inherited by the workers, removed by it at the end). The command 
 resident server is off, so that each command a test runs is a process of its own and
 none outlives the run; test_server.py switches it on for its own tests."""
 
+import collections
 import os
 import shutil
 import tempfile
@@ -38,18 +39,17 @@ def pytest_collection_modifyitems(config, items):
     group as it finishes one, and none is left at the end with a long one while the
     other waits. (xdist's own order, more tests first, would leave the single-test
     groups — a notebook, the mission front — to the end.)"""
-    counts = {}
+    group, name = {}, {}
     for item in items:
         notebook = item.module.__name__ == "test_notebooks"
-        group = item.nodeid if notebook else item.module.__name__
-        item.add_marker(pytest.mark.xdist_group(group))
-        counts[group] = counts.get(group, 0) + 1
+        group[item.nodeid] = item.nodeid if notebook else item.module.__name__
+        name[item.nodeid] = item.callspec.id if notebook else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group[item.nodeid]))
+    counts = collections.Counter(group.values())
 
     def rank(item):
-        group = next(mark.args[0] for mark in item.iter_markers("xdist_group"))
-        name = item.callspec.id if item.module.__name__ == "test_notebooks" else group
-        known = _LONGEST_FIRST.index(name) if name in _LONGEST_FIRST else len(_LONGEST_FIRST)
-        return known, -counts[group], group
+        known = _LONGEST_FIRST.index(name[item.nodeid]) if name[item.nodeid] in _LONGEST_FIRST else len(_LONGEST_FIRST)
+        return known, -counts[group[item.nodeid]], group[item.nodeid]
 
     items.sort(key=rank)
 
