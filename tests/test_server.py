@@ -203,11 +203,8 @@ ENDLESS = {"python": "lambda argv: [0 for _ in iter(int, 1)]", "c": "lambda argv
 def test_a_command_whose_caller_goes_is_ended(tmp_path, where):
     path = tmp_path / "test.sock"
     code = f"import sys, pathlib; from diffwheel.cli import _server; _server.serve(pathlib.Path(sys.argv[1]), command={ENDLESS[where]})"
-    server = subprocess.Popen([sys.executable, "-c", code, str(path)])
+    server = start_server(tmp_path, path, code)
     try:
-        deadline = time.monotonic() + 60
-        while not path.exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
         caller = socket.socket(socket.AF_UNIX)
         caller.connect(str(path))
         _client.send_message(caller, {"argv": ["evaluate"], "cwd": str(tmp_path), "env": dict(os.environ)})
@@ -299,9 +296,13 @@ def test_a_socket_folder_others_could_use_is_said_in_one_line(tmp_path, hostile)
 
 def start_server(tmp_path, path, code):
     server = subprocess.Popen([sys.executable, "-c", code, str(path)], stdout=subprocess.PIPE, text=True)
+    # Until it accepts a connection, not until its socket exists: the socket's file appears
+    # at bind, before the server listens, and a connection then is refused.
     deadline = time.monotonic() + 60
-    while not path.exists() and time.monotonic() < deadline:
+    while (probe := _client._connect(path)) is None and server.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
+    if probe is not None:
+        probe.close()   # a connection that sends nothing: the server reads no request and goes on
     return server
 
 
