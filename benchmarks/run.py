@@ -149,10 +149,11 @@ def gradient_ratio(count: int, soil, options, per_call: int = _batch.DEFAULT_CHU
     """Time of d χ / d (every input) per point, relative to χ alone (one device, vmapped),
     over `count` points in calls of `per_call` points.
 
-    Every batched path of the library evaluates in chunks of `_batch.DEFAULT_CHUNK`; the
-    reverse pass keeps the forward pass's per-node arrays for its transpose, so much larger
-    calls run from main memory and cost more per point (the JSON records one call of
-    16,384 too).
+    Every batched path of the library evaluates in chunks of `_batch.DEFAULT_CHUNK`, in
+    vectorised passes of `_batch.SUB_BATCH` points (`_batch.map_points`), and so do both
+    programs here; the reverse pass keeps the forward pass's per-node arrays for its
+    transpose, so that larger passes run from main memory and cost more per point (the
+    JSON records one call of 16,384 too, mapped the same way).
     """
     points = random_points(count, seed=1) if points is None else points
     for key in _batch.SOIL_INPUTS:
@@ -161,11 +162,12 @@ def gradient_ratio(count: int, soil, options, per_call: int = _batch.DEFAULT_CHU
         points[key] = np.full(count, float(getattr(options, key)))
     calls = split(points, per_call)
 
-    def chi(values):
+    def chi(values, soil, options):
         return _batch.point_outputs(values, soil, options)["chi"]
 
-    forward = jit(jax.vmap(chi))
-    reverse = jit(jax.vmap(jax.grad(chi)))
+    # Mapped over each call as the library maps a chunk (`_batch.map_points`).
+    forward = jit(lambda v: _batch.map_points(chi)(v, soil, options))
+    reverse = jit(lambda v: _batch.map_points(jax.grad(chi))(v, soil, options))
     jax.block_until_ready((forward(calls[0]), reverse(calls[0])))
     # Alternately, so that the machine's drift meets both alike.
     times = [(best_time(lambda: [forward(c) for c in calls], repeat=1),

@@ -159,9 +159,9 @@ def grouser_terms(wheel: Wheel, soil: Soil, options: Options):
 # Jitted although it is called inside other jitted functions: the entry-angle solve
 # calls it at four places with two rule sizes, and a jitted function is traced (and
 # lowered) once for each rule size; XLA inlines it, so the program is the same.
-@functools.partial(jax.jit, static_argnames="nodes")
+@functools.partial(jax.jit, static_argnames=("nodes", "with_lateral"))
 def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nodes: int | None = None,
-                  slip_angle=None, sinkage_angle=None):
+                  slip_angle=None, sinkage_angle=None, with_lateral: bool = False):
     """The three rim integrals of the rolling wheel (Eqs. 8–10), for scalar inputs.
 
     - vertical: W = r·B ∫ (σ cos θ + τ sin θ) dθ, N
@@ -183,7 +183,12 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
     then the law's τ_x. `sinkage_angle` β_s is given when the sinkage exponent depends on
     it (`_sinkage_angle`).
 
-    **Returns:** `(vertical, horizontal, torque)`.
+    `with_lateral` (under a lateral shear law that follows each rim point's path, with
+    `slip_angle`): the rim's lateral shear force and its moment (`_lateral_shear_sums`) as
+    well, from the same path, which is most of either's cost (`_shares_path`).
+
+    **Returns:** `(vertical, horizontal, torque)`, and with `with_lateral` the rim's lateral
+    shear force, N, and its moment, N m.
     """
     graded = nodes is None
     nodes = options.nodes if nodes is None else nodes
@@ -205,34 +210,48 @@ def rim_integrals(theta_f, wheel: Wheel, soil: Soil, slip, options: Options, nod
             extra = (1.0 + relative) * options.shear.strength(sigma / (1.0 + relative), soil) - strength
             tau = strength * mobilised + extra * mobilised
         else:
-            # The lateral shear law's τ_x on the surface r_s, normal stress σ/(1 + ε).
-            tau = (1.0 + relative) * _longitudinal_shear(theta, theta_f, sigma / (1.0 + relative), j, wheel, soil,
-                                                         slip, options, slip_angle, 1.0 + relative, graded)
+            # The lateral shear law's τ_x (and τ_y) on the surface r_s, normal stress σ/(1 + ε).
+            tau, tau_y = (
+                (1.0 + relative) * t for t in _rim_shear(theta, theta_f, sigma / (1.0 + relative), j, wheel, soil,
+                                                         slip, options, slip_angle, 1.0 + relative, graded))
         tau_torque = tau + tau * relative
     else:
+        relative = None
         j = shear_displacements(theta, theta_f, slip, wheel.radius)
-        tau = _longitudinal_shear(theta, theta_f, sigma, j, wheel, soil, slip, options, slip_angle, graded=graded)
+        tau, tau_y = _rim_shear(theta, theta_f, sigma, j, wheel, soil, slip, options, slip_angle, graded=graded)
         tau_torque = tau
     rb = wheel.radius * wheel.width
     vertical = rb * jnp.sum(weight * (sigma * cos + tau * sin))
     horizontal = rb * jnp.sum(weight * (tau * cos - sigma * sin))
     torque = rb * wheel.radius * jnp.sum(weight * tau_torque)
+    if with_lateral:
+        return vertical, horizontal, torque, *_lateral_shear_sums(weight, tau_y, sin, wheel, relative)
     return vertical, horizontal, torque
 
 
-def _longitudinal_shear(theta, theta_f, sigma, j, wheel: Wheel, soil: Soil, slip, options: Options, slip_angle,
-                        tip_ratio=None, graded: bool = True):
-    """τ_x at the rim nodes from the (skid-scaled) longitudinal displacement j: the shear
-    law's on its own, or the lateral shear law's τ_x at slip angle `slip_angle` (on the
-    shear surface r_s = `tip_ratio`·r of a grousered rim); `graded` as `_rim_path`."""
+def _lateral_shear_sums(weight, tau_y, sin_theta, wheel: Wheel, relative=None):
+    """The rim's lateral shear force r·B ∑ w τ_y, N, and its moment ∑ x dF at
+    x = r_s sin θ ahead of the axle, N m (r_s = (1 + ε)r on a grousered wheel, `relative`
+    ε), from τ_y at the rim nodes (`lateral_integrals`)."""
+    r = wheel.radius
+    lever = r**2 if relative is None else r * (r + relative * r)
+    return r * wheel.width * jnp.sum(weight * tau_y), lever * wheel.width * jnp.sum(weight * tau_y * sin_theta)
+
+
+def _rim_shear(theta, theta_f, sigma, j, wheel: Wheel, soil: Soil, slip, options: Options, slip_angle,
+               tip_ratio=None, graded: bool = True):
+    """`(τ_x, τ_y)` at the rim nodes from the (skid-scaled) longitudinal displacement j: the
+    shear law's τ_x on its own (τ_y None), or the lateral shear law's stresses at slip
+    angle `slip_angle` (on the shear surface r_s = `tip_ratio`·r of a grousered rim);
+    `graded` as `_rim_path`. Where only τ_x is used, XLA leaves τ_y out of the program."""
     scale = skid_scale(slip)
     if slip_angle is None:
-        return options.shear.strength(sigma, soil) * options.shear.signed_mobilised(j, soil.K * scale, soil)
+        return options.shear.strength(sigma, soil) * options.shear.signed_mobilised(j, soil.K * scale, soil), None
     tan_beta = jnp.tan(slip_angle)
     j_y = lateral_shear_displacement(theta, theta_f, slip, wheel.radius, tan_beta)
     return options.lateral_shear.stresses(options.shear, sigma, j, j_y, soil, soil.K * scale, soil.K_lateral * scale,
                                           _rim_path(theta, theta_f, slip, wheel.radius, tan_beta, tip_ratio,
-                                                    options, graded))[0]
+                                                    options, graded))
 
 
 def _rim_path(theta, theta_f, slip, radius, tan_beta, tip_ratio, options: Options, graded: bool = True):
@@ -257,6 +276,15 @@ def _surface_displacement(theta, theta_f, wheel: Wheel, slip, relative):
     driven = rolling_shear_displacement(theta, theta_f, slip, wheel.radius) + arc
     skid = shear_displacements(theta, theta_f, slip, wheel.radius) + arc * (1.0 + slip)
     return jnp.where(slip < 0, skid, driven)
+
+
+def _shares_path(slip_angle, options: Options) -> bool:
+    """Whether the rim's lateral shear comes from the rim integrals' own evaluation
+    (`rim_integrals(with_lateral=True)`): at a slip angle, under a lateral shear law that
+    follows each rim point's path, whose integral costs most of either; the side wall is
+    then summed apart (`_lateral_outputs`). Other laws keep `lateral_integrals` apart
+    from the solve, so that their programs are those of the straight wheel."""
+    return slip_angle is not None and options.lateral_shear.follows_path
 
 
 def _coupled(slip_angle, options: Options):
@@ -375,11 +403,14 @@ def lateral_integrals(theta_f, wheel: Wheel, soil: Soil, slip, slip_angle, optio
             extra = (1.0 + relative) * options.shear.strength(sigma / (1.0 + relative), soil) - options.shear.strength(
                 sigma, soil)
             tau_y = tau_y + extra * mobilised
-    # At x = r_s sin θ ahead of the axle.
-    shear_force = r * wheel.width * jnp.sum(weight * tau_y)
-    lever = r * (r + relative * r) if wheel.grousered else r**2
-    shear_moment = lever * wheel.width * jnp.sum(weight * tau_y * sin_theta)
-    wall_force, wall_moment, *friction = side_wall_integrals(theta_f, r, soil, slip, tan_beta, options)
+    return _lateral_totals(*_lateral_shear_sums(weight, tau_y, sin_theta, wheel, relative),
+                           side_wall_integrals(theta_f, r, soil, slip, tan_beta, options))
+
+
+def _lateral_totals(shear_force, shear_moment, wall):
+    """`lateral_integrals`' outputs from the rim's lateral shear force and moment
+    (`_lateral_shear_sums`) and the side wall's outputs (`side_wall_integrals`)."""
+    wall_force, wall_moment, *friction = wall
     # 0.0 - : +0 at β_s = 0, not -0
     return (shear_force + wall_force, 0.0 - (shear_moment + wall_moment), *friction)
 
@@ -459,20 +490,27 @@ def bekker_entry_angle(wheel: Wheel, soil: Soil, load, slip, options: Options = 
 
 def _load_balance(theta_f, params):
     """The load-balance residual W(θf) − W of Eq. 8 (N) and the outputs at θf: the other
-    two rim integrals (horizontal, torque): the system `_entry_angle` solves and
+    two rim integrals (horizontal, torque), and where the rim's lateral shear shares their
+    path (`_shares_path`) its force and moment: the system `_entry_angle` solves and
     differentiates."""
     wheel, soil, load, slip, options, slip_angle = params
-    vertical, horizontal, torque = rim_integrals(theta_f, wheel, soil, slip, options,
-                                                 slip_angle=_coupled(slip_angle, options),
-                                                 sinkage_angle=_sinkage_angle(slip_angle, soil))
-    return vertical - load, (horizontal, torque)
+    vertical, *others = rim_integrals(theta_f, wheel, soil, slip, options, slip_angle=_coupled(slip_angle, options),
+                                      sinkage_angle=_sinkage_angle(slip_angle, soil),
+                                      with_lateral=_shares_path(slip_angle, options))
+    return vertical - load, tuple(others)
 
 
 def _lateral_outputs(theta_f, params):
     """At a slip angle, the lateral force and aligning moment at θf (`lateral_integrals`),
-    else (): outputs of `_entry_angle` that do not enter the residual."""
+    or, where the rim's lateral shear shares the rim integrals' path (`_shares_path`), the
+    side wall's outputs alone (`side_wall_integrals`), else (): outputs of `_entry_angle`
+    that do not enter the residual."""
     wheel, soil, load, slip, options, slip_angle = params
-    return () if slip_angle is None else lateral_integrals(theta_f, wheel, soil, slip, slip_angle, options)
+    if slip_angle is None:
+        return ()
+    if _shares_path(slip_angle, options):
+        return side_wall_integrals(theta_f, wheel.radius, soil, slip, jnp.tan(slip_angle), options)
+    return lateral_integrals(theta_f, wheel, soil, slip, slip_angle, options)
 
 
 def _secant_solve(params):
@@ -487,17 +525,19 @@ def _secant_solve(params):
     the root.
 
     Returns (θf, (rim, lateral), g): the outputs of `_load_balance` at the solution (the
-    other rim integrals, extrapolated to it), those of `_lateral_outputs` (evaluated
-    there), and g at the last evaluation.
+    other rim integrals, and the rim's lateral shear where it shares their path,
+    extrapolated to it), those of `_lateral_outputs` (evaluated there), and g at the last
+    evaluation.
     """
     wheel, soil, load, slip, options, slip_angle = params
 
     coupled, sinkage_angle = _coupled(slip_angle, options), _sinkage_angle(slip_angle, soil)
+    with_lateral = _shares_path(slip_angle, options)
 
     def evaluate(x, nodes=None):
-        vertical, horizontal, torque = rim_integrals(jnp.exp(x), wheel, soil, slip, options, nodes, coupled,
-                                                     sinkage_angle)
-        return jnp.log(vertical) - jnp.log(load), jnp.stack([horizontal, torque])
+        vertical, *others = rim_integrals(jnp.exp(x), wheel, soil, slip, options, nodes, coupled, sinkage_angle,
+                                          with_lateral)
+        return jnp.log(vertical) - jnp.log(load), jnp.stack(others)
 
     def step(x, g, dg, lo, hi):
         newton = x - g / dg
@@ -548,13 +588,13 @@ def _secant_solve(params):
 
     g, others = evaluate(x)
     lo, hi = bracket(x, g, jnp.asarray(_LOG_MIN), jnp.asarray(_LOG_AXLE))
-    x, g, slope, _, _, (horizontal, torque), (dh, dt), _ = jax.lax.while_loop(
-        unfinished, body, (x, g, slope, lo, hi, others, jnp.zeros(2), 0))
+    x, g, slope, _, _, others, slopes, _ = jax.lax.while_loop(
+        unfinished, body, (x, g, slope, lo, hi, others, jnp.zeros_like(others), 0))
     # The last step, unevaluated; the other integrals follow it to first order.
     theta_f = jnp.exp(x)
     converged = jnp.abs(g) <= _TOLERANCE
     solved = jnp.where(converged, jnp.exp(x - g / slope), theta_f)
-    rim = (horizontal + dh * (solved - theta_f), torque + dt * (solved - theta_f))
+    rim = tuple(others + slopes * (solved - theta_f))
     return solved, (rim, _lateral_outputs(solved, params)), g
 
 
@@ -599,7 +639,9 @@ def solve_rolling(wheel: Wheel, soil: Soil, load, slip, options: Options = Optio
     `lateral_integrals` (with the wall's friction third under `wall_friction`), or None
     without a slip angle.
     """
-    theta_f, ((horizontal, torque), lateral), g = _entry_angle((wheel, soil, load, slip, options, slip_angle))
+    theta_f, ((horizontal, torque, *shear), lateral), g = _entry_angle((wheel, soil, load, slip, options, slip_angle))
+    if shear:
+        lateral = _lateral_totals(*shear, lateral)
     theta_r = options.theta_r
     converged = jnp.abs(g) <= _TOLERANCE
     sinks = (theta_f >= _AXLE * (1 - 1e-12)) & (g < 0)

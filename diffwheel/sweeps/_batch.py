@@ -44,10 +44,15 @@ OPTION_INPUTS = tuple(q.name for k, q in OPTION_QUANTITIES.items() if k in NUMER
 VARIABLES = OPERATING_INPUTS + SOIL_INPUTS + OPTION_INPUTS
 OUTPUT_KEYS = tuple(OUTPUT_QUANTITIES)
 OUTPUT_UNITS = {k: q.unit for k, q in OUTPUT_QUANTITIES.items()}
-# Points per device per compiled call. Small enough for the vmapped model's temporaries
-# (2·nodes·Y_NODES values a point in the rim-shear integral) to stay in cache, which also
-# bounds the peak memory of a sweep; large enough that the per-call overhead is small.
+# Points per device per compiled call: large enough that the per-call overhead is small,
+# small enough to bound the peak memory of a sweep.
 DEFAULT_CHUNK = 2048
+# Points per vectorised pass within a call (`map_points`). Small enough for the vmapped
+# model's temporaries to stay in cache: 2·nodes·Y_NODES values a point in the rim-shear
+# integral, and a few hundred a point in each array of the `dahl` law's path integral
+# (the rim's panels times their sub-nodes), whose derivative otherwise runs from main
+# memory (docs/performance.md).
+SUB_BATCH = 128
 AXIS = "points"
 
 
@@ -70,8 +75,27 @@ def point_outputs(values: dict, soil: Soil, options: Options) -> dict:
     return {**perf.outputs(), "status": perf.status}
 
 
+def map_points(point_function):
+    """`point_function(values, soil, options)` over a leading axis of `values`, in
+    vectorised passes of `SUB_BATCH` points (`jax.lax.map` of a `jax.vmap`), or in one pass
+    where the length is not a multiple of it (so that the program holds one copy of the
+    model). Every pass is one program whatever the length, so that a point's outputs
+    depend on the length only as `jax.vmap`'s do, through whether it is mapped (XLA's code
+    for a vmapped loop differs with the loop's length, in rounding)."""
+    vmapped = jax.vmap(point_function, in_axes=(0, None, None))
+
+    def mapped(values, soil, options):
+        length = jax.tree.leaves(values)[0].shape[0]
+        if length <= SUB_BATCH or length % SUB_BATCH:
+            return vmapped(values, soil, options)
+        return jax.lax.map(lambda v: point_function(v, soil, options), values, batch_size=SUB_BATCH)
+
+    return mapped
+
+
 def sharded(point_function):
-    """`point_function(values, soil, options)` vmapped over a chunk split across all devices.
+    """`point_function(values, soil, options)` vmapped over a chunk split across all devices
+    (`map_points` on each).
 
     The chunk's leading axis is sharded over a one-axis `Mesh` of this process's devices
     (`jax.local_devices()`) with a `NamedSharding`, and each device
@@ -90,8 +114,8 @@ def sharded(point_function):
     length is a multiple of `jax.local_device_count()`, `options` with concrete values;
     the result is a pytree of NumPy arrays over the whole chunk.
     """
-    vmapped = jax.vmap(point_function, in_axes=(0, None, None))
-    local = jit(lambda values, soil, options: vmapped(values, soil, options.tree()), static_argnums=2)
+    mapped = map_points(point_function)
+    local = jit(lambda values, soil, options: mapped(values, soil, options.tree()), static_argnums=2)
 
     def run(values: dict, soil: Soil, options: Options):
         frozen = _Constant(options)
