@@ -169,8 +169,9 @@ def rolling_performance(wheel: Wheel, soil: Soil, load, slip, options: Options =
     P_D = r·B ∫(τ cos θ − σ sin θ) dθ − R_B (Eq. 9) and T = r²·B ∫ τ dθ (Eq. 10), with the
     grousers' shear surface in τ (`grouser_terms`). At a slip angle β_s the lateral
     shear and the leading side wall give F_y and M_z (Ishigami et al. 2007,
-    `lateral_integrals`), evaluated at the same solved θf. Works under jit, vmap and grad
-    in every argument.
+    `lateral_integrals`), evaluated at the same solved θf (under a lateral shear law that
+    follows each rim point's path, the rim's part from the solve's own evaluations, as
+    P_D and T are). Works under jit, vmap and grad in every argument.
 
     **Arguments:**
 
