@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pandas as pd
 import pytest
@@ -183,3 +184,37 @@ def test_cli_interrupt_exits_130_with_one_line_and_keeps_the_store(tmp_path, cap
     assert "Traceback" not in err and err.endswith("\n") and lines[-1].startswith("diffwheel: interrupted")
     assert lines[-2].split("\r")[-1].startswith("sweep |")   # the bar's line, ended before the message
     assert os.listdir(tmp_path) == [".i.zarr.partial"]
+
+
+def _random_values(count, seed):
+    rng = np.random.default_rng(seed)
+    return {"diameter": rng.uniform(0.2, 0.4, count), "width": rng.uniform(0.1, 0.2, count),
+            "load": rng.uniform(20.0, 80.0, count), "slip": rng.uniform(-0.5, 0.6, count),
+            "yaw": np.full(count, np.radians(25.0)), "slip_angle": rng.uniform(-0.5, 0.5, count)}
+
+
+@pytest.mark.parametrize("settings", [{}, {"lateral_shear": "dahl", "n2": 0.1, "wall_friction": True,
+                                          "side_wall": "resultant"}], ids=["reference", "dahl"])
+def test_a_chunk_in_passes_matches_one_vmap(settings):
+    """`_batch.map_points` evaluates a chunk of 2·SUB_BATCH points in two passes of a loop,
+    and a length that is not a multiple of SUB_BATCH as one vmap; either way every output
+    equals a plain `jax.vmap` of the model over the same points within rounding (1e-12)."""
+    soil, options = dw.build_inputs(settings)
+
+    def mapped(values):
+        return _batch.map_points(_batch.point_outputs)(values, soil, options)
+
+    def whole(values):
+        return jax.vmap(lambda v: _batch.point_outputs(v, soil, options))(values)
+
+    for count, loops in ((2 * _batch.SUB_BATCH, True), (_batch.SUB_BATCH + 8, False)):
+        # The passes: one scan of two steps at the top of the program.
+        values = _random_values(count, seed=count)
+        passes = [e.params["length"] for e in jax.make_jaxpr(mapped)(values).jaxpr.eqns if e.primitive.name == "scan"]
+        assert (passes == [2]) is loops, passes
+        got, want = jax.jit(mapped)(values), jax.jit(whole)(values)
+        np.testing.assert_array_equal(got["status"], want["status"])
+        assert np.mean(np.asarray(want["status"]) == 0) > 0.5     # most points solve
+        for key in _batch.OUTPUT_KEYS:
+            np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=1e-12 * np.nanmax(np.abs(want[key])),
+                                       err_msg=key)

@@ -79,9 +79,9 @@ def map_points(point_function):
     """`point_function(values, soil, options)` over a leading axis of `values`, in
     vectorised passes of `SUB_BATCH` points (`jax.lax.map` of a `jax.vmap`), or in one pass
     where the length is not a multiple of it (so that the program holds one copy of the
-    model). Every pass is one program whatever the length, so that a point's outputs
-    depend on the length only as `jax.vmap`'s do, through whether it is mapped (XLA's code
-    for a vmapped loop differs with the loop's length, in rounding)."""
+    model). Every mapped length runs the same pass; a point's outputs may differ in
+    rounding between a mapped length and a vmap of another (XLA's code for a vmapped loop
+    differs with its length; tests/test_sweep.py holds them to 1e-12)."""
     vmapped = jax.vmap(point_function, in_axes=(0, None, None))
 
     def mapped(values, soil, options):
