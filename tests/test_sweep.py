@@ -208,8 +208,8 @@ def test_a_chunk_in_passes_matches_one_vmap(settings):
         return jax.vmap(lambda v: _batch.point_outputs(v, soil, options))(values)
 
     for count, loops in ((2 * _batch.SUB_BATCH, True), (_batch.SUB_BATCH + 8, False)):
-        # The passes: one scan of two steps at the top of the program.
         values = _random_values(count, seed=count)
+        # The passes: one scan of two steps at the top of the program.
         passes = [e.params["length"] for e in jax.make_jaxpr(mapped)(values).jaxpr.eqns if e.primitive.name == "scan"]
         assert (passes == [2]) is loops, passes
         got, want = jax.jit(mapped)(values), jax.jit(whole)(values)

@@ -133,9 +133,8 @@ def _integrate(velocity, graded, theta, theta_f, velocity_args, reversal, modulu
     rim = theta[order]
     # The two falling sequences merged by rank (a merge, not a sort): each element's place
     # is its own index plus the number of the other's elements before it (a rim node
-    # before an equal graded edge). Counted by comparing every pair, as
-    # `jnp.searchsorted(method="compare_all")` does, but written as one fused sum, which
-    # XLA's CPU code runs several times faster under vmap.
+    # before an equal graded edge), counted by comparing every pair in one sum that XLA
+    # fuses with its comparisons.
     at_rim = np.arange(count) + jnp.sum(extra[None, :] > rim[:, None], axis=-1, dtype=jnp.int32)
     at_extra = np.arange(extra.shape[0]) + jnp.sum(rim[None, :] >= extra[:, None], axis=-1, dtype=jnp.int32)
     ends = jnp.zeros(count + extra.shape[0], theta.dtype).at[at_rim].set(rim).at[at_extra].set(extra)
